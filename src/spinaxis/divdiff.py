@@ -1,0 +1,390 @@
+r"""Divided differences of the exponential, stable at coalescing nodes.
+
+Every term of the closed-form solution (MODEL.md, "Closed forms") is a
+k-fold integral of exponentials.  A convolution of exponentials is a divided
+difference of :math:`z \mapsto e^{z t}`:
+
+.. math::
+
+    (e^{z_1 t} * e^{z_2 t} * \dots * e^{z_n t})(t) = e^{(\cdot) t}[z_1, \dots, z_n],
+
+so MODEL.md's ``phi_k(w, t)`` is ``DD[i w, 0, ..., 0]`` (k zeros) and its
+divided difference ``(phi_1(w - r0, t) - phi_1(-r0, t)) / (i w)`` is
+``DD[i w - i r0, -i r0, 0]``.  The singular cases of MODEL.md (resonance
+Omega = r0, no spin, Omega -> 0) are exactly the cases where two nodes
+coalesce; the divided difference itself stays an entire function of the nodes.
+
+Two evaluations are combined:
+
+* **direct**: the residue (partial-fraction) formula, exact for confluent
+  nodes given with their multiplicity.  Its rounding error grows like
+  ``1 / (|z_j - z_l| t)^k``, so it is used only where every pair of distinct
+  nodes is separated by at least :data:`SEPARATION` / t.
+* **robust**: the Opitz identity ``DD[z_i..z_j] = expm(t T)[i, j]`` for the
+  bidiagonal ``T = diag(z) + superdiag(1)``, by a Taylor series of the
+  node-centred matrix and scaling and squaring.  Accurate for any nodes, and
+  used only on the elements that need it.
+
+numpy evaluates the robust form only on the flagged elements; CasADi
+evaluates both and selects with ``if_else`` (both branches kept finite).
+"""
+
+from __future__ import annotations
+
+from math import comb, factorial
+
+import numpy as np
+
+from . import backend as bk
+
+__all__ = ["dd_exp", "ExpBasis", "SEPARATION"]
+
+#: Smallest |z_j - z_l| * |t| at which the residue formula is trusted.
+SEPARATION = 1.5
+#: Largest |z - mean(z)| * t / 2^s in the Taylor step of the robust form.
+_TAYLOR_RADIUS = 0.5
+#: Taylor terms of the robust form; (0.5)^16 / 16! ~ 1e-18.
+_TAYLOR_TERMS = 18
+
+
+def dd_exp(nodes, t, *, t_max=None):
+    r"""Divided difference of :math:`e^{z t}` over a multiset of nodes.
+
+    Parameters
+    ----------
+    nodes : sequence of (z, m)
+        Structurally distinct nodes ``z`` (complex scalars or arrays, rad/s,
+        broadcast together and with ``t``; or :class:`spinaxis.backend.Cplx`
+        CasADi pairs) with integer multiplicities ``m >= 1``.  Distinct
+        entries may coincide numerically; that is the case this module
+        exists for.
+    t : float, ndarray or casadi.SX/MX
+        Time, s.
+    t_max : float, optional
+        Upper bound of ``|t|``, needed only when ``t`` is a CasADi symbol (it
+        fixes the number of squarings of the robust branch).
+
+    Returns
+    -------
+    complex ndarray or Cplx
+        ``DD[nodes](e^{z t})``, shape of the broadcast of nodes and ``t``.
+
+    Notes
+    -----
+    For ``n`` nodes the result behaves like ``t^(n-1) / (n-1)!`` as all nodes
+    tend to zero; e.g. ``dd_exp([(i w, 1), (0, k)], t)`` is MODEL.md's
+    ``phi_k(w, t)``.
+    """
+    zs = [z for z, _ in nodes]
+    ms = [int(m) for _, m in nodes]
+    if any(m < 1 for m in ms):
+        raise ValueError("dd_exp: every multiplicity must be >= 1")
+    if bk.any_casadi(t, *zs):
+        return _dd_casadi(zs, ms, t, t_max)
+    return _dd_numpy(zs, ms, t)
+
+
+# --------------------------------------------------------------------------
+# shared formulas (numpy complex arrays or Cplx pairs)
+# --------------------------------------------------------------------------
+
+
+def _residue_coefficients(zs, ms, guard=False):
+    """Residue formula coefficients: DD = sum_j e^{z_j t} sum_n a[j][n] t^n.
+
+    ``a[j][n]`` is the Taylor coefficient of order ``m_j - 1 - n`` of
+    ``prod_{l != j} (z - z_l)^{-m_l}`` at ``z_j``, divided by ``n!``.
+    Depends on the nodes only, not on t."""
+    out = []
+    for j, (zj, mj) in enumerate(zip(zs, ms)):
+        coeffs = [1.0] + [0.0] * (mj - 1)
+        for l, (zl, ml) in enumerate(zip(zs, ms)):
+            if l == j:
+                continue
+            delta = zj - zl
+            if guard:
+                delta = bk.safe_denominator(delta, 1e-300)
+            inv = 1.0 / delta
+            # (delta + eps)^(-m) = delta^-m sum_k C(m+k-1, k) (-eps/delta)^k
+            series = []
+            term = _power(inv, ml)
+            for k in range(mj):
+                series.append(comb(ml + k - 1, k) * term)
+                term = term * (-inv)
+            coeffs = [sum((coeffs[a] * series[k - a] for a in range(k + 1)), 0.0) for k in range(mj)]
+        out.append([coeffs[mj - 1 - n] * (1.0 / factorial(n)) for n in range(mj)])
+    return out
+
+
+def _horner(coeffs, t):
+    """sum_n coeffs[n] t^n."""
+    acc = coeffs[-1]
+    for c in reversed(coeffs[:-1]):
+        acc = acc * t + c
+    return acc
+
+
+def _direct(zs, ms, t, guard=False):
+    """Residue (partial-fraction) formula of DD[nodes](e^{z t})."""
+    total = 0.0
+    for zj, a in zip(zs, _residue_coefficients(zs, ms, guard)):
+        total = total + bk.cexp(zj * t) * _horner(a, t)
+    return total
+
+
+def _power(x, n):
+    out = x
+    for _ in range(n - 1):
+        out = out * x
+    return out
+
+
+def _expand(zs, ms):
+    out = []
+    for z, m in zip(zs, ms):
+        out.extend([z] * m)
+    return out
+
+
+def _opitz(nodes, t, squarings):
+    """Robust branch: DD[nodes](e^{z t}) = expm(t T)[0, n-1] with T the
+    Opitz bidiagonal matrix, by a Taylor step at t / 2^s and s squarings.
+    ``nodes`` is the expanded list (multiplicities repeated)."""
+    n = len(nodes)
+    mu = sum(nodes, 0.0) * (1.0 / n)
+    ys = [z - mu for z in nodes]
+    tau = t * (0.5**squarings)
+    # E[i][j] = DD[y_i..y_j](e^{y tau}) by Taylor: sum_m tau^(m+d) h_m / (m+d)!
+    E = [[None] * n for _ in range(n)]
+    for i in range(n):
+        E[i][i] = bk.cexp(ys[i] * tau)
+        h = [1.0]
+        yi_pow = 1.0
+        for _ in range(_TAYLOR_TERMS):
+            yi_pow = yi_pow * ys[i]
+            h.append(yi_pow)
+        for j in range(i + 1, n):
+            d = j - i
+            new = [1.0]
+            for m in range(1, _TAYLOR_TERMS + 1):
+                new.append(h[m] + ys[j] * new[m - 1])
+            h = new
+            acc = 0.0
+            taupow = _power(tau, d) if d > 0 else 1.0
+            for m in range(_TAYLOR_TERMS + 1):
+                acc = acc + h[m] * (taupow / factorial(m + d))
+                taupow = taupow * tau
+            E[i][j] = acc
+    for _ in range(squarings):
+        E = [
+            [sum((E[i][k] * E[k][j] for k in range(i, j + 1)), 0.0) if j >= i else None for j in range(n)]
+            for i in range(n)
+        ]
+    return E[0][n - 1] * bk.cexp(mu * t)
+
+
+def _squarings_for(radius_t):
+    """Number of squarings s with radius_t / 2^s <= _TAYLOR_RADIUS."""
+    ratio = np.maximum(np.asarray(radius_t, dtype=float) / _TAYLOR_RADIUS, 1.0)
+    return np.ceil(np.log2(ratio)).astype(int)
+
+
+# --------------------------------------------------------------------------
+# numpy: direct everywhere, robust only where flagged
+# --------------------------------------------------------------------------
+
+
+def _dd_numpy(zs, ms, t):
+    zs = [np.asarray(z, dtype=complex) for z in zs]
+    t = np.asarray(t, dtype=float)
+    shape = np.broadcast_shapes(t.shape, *(z.shape for z in zs))
+    abs_t = np.abs(t)
+    with np.errstate(all="ignore"):
+        out = np.asarray(_direct(zs, ms, t), dtype=complex)
+        flag = ~np.isfinite(out)
+        for j in range(len(zs)):
+            for l in range(j + 1, len(zs)):
+                flag = flag | (np.abs(zs[j] - zs[l]) * abs_t < SEPARATION)
+    flag = np.broadcast_to(flag, shape).ravel()
+    if not flag.any():
+        return np.broadcast_to(out, shape)
+    out = np.array(np.broadcast_to(out, shape), dtype=complex)
+    out[flag.reshape(shape)] = _robust([_take(z, shape, flag) for z in zs], ms, _take(t, shape, flag))
+    return out
+
+
+def _take(x, shape, flag):
+    """Elements of ``x`` broadcast to ``shape`` where the raveled ``flag``
+    is set, without materialising the broadcast."""
+    x = np.asarray(x)
+    if x.size == 1:
+        return np.full(int(np.count_nonzero(flag)), x.reshape(()))
+    return np.broadcast_to(x, shape)[flag.reshape(shape)]
+
+
+def _robust(zs, ms, t):
+    """Robust branch on 1-D arrays of nodes and times (see module notes)."""
+    nodes = _expand(zs, ms)
+    mu = sum(nodes) / len(nodes)
+    radius = np.max([np.abs(z - mu) for z in nodes], axis=0) * np.abs(t)
+    s_all = np.broadcast_to(_squarings_for(radius), t.shape)
+    result = np.empty(t.shape, dtype=complex)
+    with np.errstate(all="ignore"):
+        for s in np.unique(s_all):
+            sel = s_all == s
+            result[sel] = _opitz([np.broadcast_to(z, t.shape)[sel] for z in nodes], t[sel], int(s))
+    return result
+
+
+# --------------------------------------------------------------------------
+# CasADi: both branches, selected with if_else
+# --------------------------------------------------------------------------
+
+
+def _dd_casadi(zs, ms, t, t_max):
+    import casadi as ca
+
+    from .errors import ModelError
+
+    if any(bk.is_casadi(z) for z in zs):
+        raise ModelError(
+            "the CasADi closed form takes symbolic loads, initial states and times, "
+            "but the body parameters and spin rate (the nodes) must be numbers"
+        )
+    zs = [np.asarray(z, dtype=complex) for z in zs]
+    if any(z.ndim > 0 and z.size > 1 for z in zs):
+        raise ModelError("the CasADi closed form evaluates one body at a time (scalar parameters)")
+    zs = [complex(z) for z in zs]
+    if not bk.is_casadi(t):
+        return _dd_numpy(zs, ms, t)
+    if t_max is None:
+        raise ModelError("dd_exp needs t_max (an upper bound of |t|) when t is symbolic")
+    direct = _direct([bk.Cplx.lift(z) for z in zs], ms, t, guard=True)
+    expanded = _expand(zs, ms)
+    mu = sum(expanded) / len(expanded)
+    radius = max(abs(z - mu) for z in expanded) * float(t_max)
+    robust = _opitz([bk.Cplx.lift(z) for z in expanded], t, int(_squarings_for(radius)))
+    min_sep = min(
+        (abs(zs[j] - zs[l]) for j in range(len(zs)) for l in range(j + 1, len(zs))),
+        default=np.inf,
+    )
+    if not np.isfinite(min_sep):
+        return robust
+    close = min_sep * ca.fabs(t) < SEPARATION
+    return bk.where(close, robust, direct)
+
+
+# --------------------------------------------------------------------------
+# linear combinations sharing nodes: the fast path of the closed forms
+# --------------------------------------------------------------------------
+
+
+class ExpBasis:
+    """Linear combinations of divided differences over a shared set of nodes.
+
+    The closed forms need some twenty divided differences, all over nodes
+    drawn from a handful of frequencies.  Evaluated one by one, each would
+    recompute its exponentials; here every node's phasor ``e^{z t}`` is
+    computed once per call, the residue coefficients of a combination are
+    summed per node first (they depend on the parameters only), and each
+    time sample then costs one short polynomial per node.  Elements where
+    nodes come closer than :data:`SEPARATION` / t fall back to the robust
+    form, term by term, on those elements only.
+
+    Parameters
+    ----------
+    nodes : dict
+        Node name -> complex value (rad/s; scalars or arrays broadcast
+        with ``t``).  The name ``"0"`` must map to zero.
+    t : float, ndarray or casadi.SX/MX
+        Time, s.
+    derive : dict, optional
+        Cheaper phasors: ``name -> ("mul", a, b)`` for ``e^{z_a t} e^{z_b t}``
+        or ``name -> ("inv", a)`` for ``1 / e^{z_a t}``; the node values must
+        agree (``z = z_a + z_b`` or ``z = -z_a``).
+    t_max : float, optional
+        Bound of ``|t|`` when ``t`` is a CasADi symbol.
+    """
+
+    def __init__(self, nodes, t, *, derive=None, t_max=None):
+        self.nodes = dict(nodes)
+        self.t = t
+        self.t_max = t_max
+        self.derive = dict(derive or {})
+        self.symbolic = bk.any_casadi(t, *self.nodes.values())
+        self._phasors = {"0": 1.0}
+        if not self.symbolic:
+            self.t = np.asarray(t, dtype=float)
+            self.nodes = {k: np.asarray(v, dtype=complex) for k, v in self.nodes.items()}
+
+    def phasor(self, key):
+        """``e^{z t}`` of a node, computed once."""
+        if key not in self._phasors:
+            rule = self.derive.get(key)
+            if rule is None:
+                value = bk.cexp(self.nodes[key] * self.t)
+            elif rule[0] == "mul":
+                value = self.phasor(rule[1]) * self.phasor(rule[2])
+            else:
+                value = 1.0 / self.phasor(rule[1])
+            self._phasors[key] = value
+        return self._phasors[key]
+
+    def combo(self, terms):
+        """Evaluate ``sum_i coef_i * DD[nodes_i](e^{z t})``.
+
+        Parameters
+        ----------
+        terms : sequence of (coef, nodes)
+            ``coef`` a number, array or CasADi value; ``nodes`` a sequence of
+            ``(name, multiplicity)`` with distinct names.
+
+        Returns
+        -------
+        complex ndarray or Cplx
+        """
+        if self.symbolic:
+            total = 0.0
+            for coef, spec in terms:
+                zs = [self.nodes[k] for k, _ in spec]
+                total = total + coef * dd_exp(list(zip(zs, (m for _, m in spec))), self.t, t_max=self.t_max)
+            return total
+        t = self.t
+        polys = {}
+        pairs = set()
+        for coef, spec in terms:
+            keys = [k for k, _ in spec]
+            ms = [m for _, m in spec]
+            zs = [self.nodes[k] for k in keys]
+            with np.errstate(all="ignore"):
+                res = _residue_coefficients(zs, ms)
+            for key, a in zip(keys, res):
+                acc = polys.setdefault(key, [])
+                for n, c in enumerate(a):
+                    if n < len(acc):
+                        acc[n] = acc[n] + coef * c
+                    else:
+                        acc.append(coef * c)
+            pairs.update((min(a, b), max(a, b)) for i, a in enumerate(keys) for b in keys[i + 1 :])
+        with np.errstate(all="ignore"):
+            total = 0.0
+            for key, acc in polys.items():
+                poly = _horner(acc, t)
+                total = total + (poly if key == "0" else self.phasor(key) * poly)
+            total = np.asarray(total, dtype=complex)
+            flag = ~np.isfinite(total)
+            if pairs:
+                min_sep = np.min(np.broadcast_arrays(*(np.abs(self.nodes[a] - self.nodes[b]) for a, b in pairs)), axis=0)
+                flag = flag | (np.abs(t) * min_sep < SEPARATION)
+        shape = np.broadcast_shapes(total.shape, flag.shape)
+        if not flag.any():
+            return np.broadcast_to(total, shape)
+        out = np.array(np.broadcast_to(total, shape), dtype=complex)
+        flag = np.broadcast_to(flag, shape).ravel()
+        sub_t = _take(t, shape, flag)
+        fix = np.zeros(sub_t.shape, dtype=complex)
+        for coef, spec in terms:
+            zs = [_take(self.nodes[k], shape, flag) for k, _ in spec]
+            fix = fix + _take(np.asarray(coef, dtype=complex), shape, flag) * _robust(zs, [m for _, m in spec], sub_t)
+        out[flag.reshape(shape)] = fix
+        return out
