@@ -1,0 +1,706 @@
+"""Nonlinear truth model: the full governing equations integrated numerically.
+
+This module integrates the seed paper's governing equations without any
+small-angle approximation (MODEL.md, "Governing equations"):
+
+* Euler's equations of a gyrostat, seed eq. (1)::
+
+      D1 p' + (D3 - D2) q r + lam q = M1
+      D2 q' + (D1 - D3) r p - lam p = M2
+      D3 r' + (D2 - D1) p q         = M3
+
+* the 3-1-2 kinematics, seed eq. (5), or a unit quaternion instead;
+* translation with the exact body-to-inertial rotation that seed eq. (12)
+  linearises: ``v' = R3(theta) R1(psi) R2(phi) f / m``, ``x' = v``.
+
+It is the reference against which the closed forms (:mod:`spinaxis.analytic`)
+and the linear model (:mod:`spinaxis.linear`) are checked, and the only model
+that supports an axial torque ``M3 != 0`` and large angles.
+
+Conventions (docs/architecture.md): a state is the 12 components
+``p, q, r, psi, phi, theta, v1, v2, v3, x1, x2, x3`` (rad/s, rad, m/s, m;
+velocity and position inertial), a body is ``D1, D2, D3, lam, mass``
+(kg m^2, N m s, kg) and a load is ``M1, M2, M3, f1, f2, f3`` (N m, N,
+body-fixed).  A schedule is a sequence of segments ``(t_start, t_end, load6)``
+that tile an interval contiguously.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Sequence
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .errors import ModelError
+
+__all__ = [
+    "STATE_NAMES",
+    "KINEMATICS",
+    "EULER_PSI_LIMIT",
+    "rotation_matrix",
+    "angles_to_quaternion",
+    "quaternion_to_matrix",
+    "quaternion_to_angles",
+    "rhs_euler",
+    "rhs_quaternion",
+    "integrate",
+    "angular_momentum",
+    "kinetic_energy",
+]
+
+#: Names of the 12 state components, in kernel order.
+STATE_NAMES = ("p", "q", "r", "psi", "phi", "theta", "v1", "v2", "v3", "x1", "x2", "x3")
+
+#: Accepted values of the ``kinematics`` argument of :func:`integrate`.
+KINEMATICS = ("euler", "quaternion")
+
+#: |psi| (rad) at which the 3-1-2 Euler kinematics are declared singular.
+#: sec(psi) is then about 57; beyond it the Euler rates blow up at psi = 90 deg.
+EULER_PSI_LIMIT = math.radians(89.0)
+
+#: Integration methods of :func:`scipy.integrate.solve_ivp` accepted by name.
+SOLVER_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
+
+#: Largest body rotation (rad) between two samples used to unwrap theta when
+#: it is recovered from a quaternion; well below pi, so unwrapping is unique.
+UNWRAP_MAX_ROTATION = 0.5
+
+#: Relative tolerance on times when checking that a schedule is contiguous and
+#: that output times lie inside it.
+TIME_RTOL = 1e-12
+
+
+# ---------------------------------------------------------------------------
+# Rotations
+# ---------------------------------------------------------------------------
+
+
+def rotation_matrix(psi, phi, theta):
+    """Body-to-inertial rotation matrix of the 3-1-2 Euler angles.
+
+    Parameters
+    ----------
+    psi, phi, theta : float or array_like
+        3-1-2 Euler angles (rad), broadcast together.
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
+        ``R = R3(theta) R1(psi) R2(phi)`` with ``R1(a) = [[1,0,0],[0,c,-s],
+        [0,s,c]]``, ``R2(a) = [[c,0,s],[0,1,0],[-s,0,c]]`` and
+        ``R3(a) = [[c,-s,0],[s,c,0],[0,0,1]]``; it maps body-frame components
+        to inertial ones.
+
+    Notes
+    -----
+    This is the exact rotation whose first-order expansion is seed eq. (12)
+    (with the second-row typo corrected, MODEL.md). Written out::
+
+        R = [[ct cf - st sp sf, -st cp, ct sf + st sp cf],
+             [st cf + ct sp sf,  ct cp, st sf - ct sp cf],
+             [-cp sf,            sp,    cp cf           ]]
+
+    with ``c/s`` of ``t = theta``, ``p = psi``, ``f = phi``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> np.allclose(rotation_matrix(0.0, 0.0, 0.0), np.eye(3))
+    True
+    """
+    psi, phi, theta = np.broadcast_arrays(
+        np.asarray(psi, dtype=float), np.asarray(phi, dtype=float), np.asarray(theta, dtype=float)
+    )
+    cp, sp = np.cos(psi), np.sin(psi)
+    cf, sf = np.cos(phi), np.sin(phi)
+    ct, st = np.cos(theta), np.sin(theta)
+    rows = (
+        (ct * cf - st * sp * sf, -st * cp, ct * sf + st * sp * cf),
+        (st * cf + ct * sp * sf, ct * cp, st * sf - ct * sp * cf),
+        (-cp * sf, sp, cp * cf),
+    )
+    return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
+
+
+def _quaternion_product(a, b):
+    """Hamilton product ``a (x) b`` of scalar-first quaternions, shape (..., 4)."""
+    a0, a1, a2, a3 = np.moveaxis(np.asarray(a, dtype=float), -1, 0)
+    b0, b1, b2, b3 = np.moveaxis(np.asarray(b, dtype=float), -1, 0)
+    return np.stack(
+        (
+            a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
+            a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
+            a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1,
+            a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0,
+        ),
+        axis=-1,
+    )
+
+
+def angles_to_quaternion(psi, phi, theta):
+    """Unit quaternion of the 3-1-2 Euler angles.
+
+    Parameters
+    ----------
+    psi, phi, theta : float or array_like
+        3-1-2 Euler angles (rad), broadcast together.
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+        Scalar-first Hamilton quaternion ``q = q3(theta) (x) q1(psi) (x)
+        q2(phi)``, with ``qk(a) = (cos(a/2), sin(a/2) e_k)``, whose rotation
+        matrix (:func:`quaternion_to_matrix`) equals :func:`rotation_matrix`.
+    """
+    psi, phi, theta = np.broadcast_arrays(
+        np.asarray(psi, dtype=float), np.asarray(phi, dtype=float), np.asarray(theta, dtype=float)
+    )
+    zero = np.zeros_like(psi)
+    q_theta = np.stack((np.cos(theta / 2), zero, zero, np.sin(theta / 2)), axis=-1)
+    q_psi = np.stack((np.cos(psi / 2), np.sin(psi / 2), zero, zero), axis=-1)
+    q_phi = np.stack((np.cos(phi / 2), zero, np.sin(phi / 2), zero), axis=-1)
+    return _quaternion_product(_quaternion_product(q_theta, q_psi), q_phi)
+
+
+def quaternion_to_matrix(quat):
+    """Body-to-inertial rotation matrix of a quaternion.
+
+    Parameters
+    ----------
+    quat : array_like, shape (..., 4)
+        Scalar-first Hamilton quaternion ``(q0, q1, q2, q3)``; it is
+        normalised first, so any nonzero quaternion is accepted.
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
+        ``R`` with ``R v = q (x) v (x) conj(q)``.
+    """
+    quat = np.asarray(quat, dtype=float)
+    quat = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
+    q0, q1, q2, q3 = np.moveaxis(quat, -1, 0)
+    rows = (
+        (1 - 2 * (q2 * q2 + q3 * q3), 2 * (q1 * q2 - q0 * q3), 2 * (q1 * q3 + q0 * q2)),
+        (2 * (q1 * q2 + q0 * q3), 1 - 2 * (q1 * q1 + q3 * q3), 2 * (q2 * q3 - q0 * q1)),
+        (2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1), 1 - 2 * (q1 * q1 + q2 * q2)),
+    )
+    return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
+
+
+def quaternion_to_angles(quat):
+    """3-1-2 Euler angles of a quaternion (principal branch).
+
+    Parameters
+    ----------
+    quat : array_like, shape (..., 4)
+        Scalar-first Hamilton quaternion (normalised internally).
+
+    Returns
+    -------
+    psi, phi, theta : ndarray, shape (...)
+        ``psi`` in [-pi/2, pi/2], ``phi`` and ``theta`` in (-pi, pi] (rad),
+        such that ``rotation_matrix(psi, phi, theta)`` equals the quaternion's
+        matrix.
+
+    Notes
+    -----
+    From :func:`rotation_matrix`: ``R[2,1] = sin(psi)``,
+    ``(-R[2,0], R[2,2]) = cos(psi) (sin(phi), cos(phi))`` and
+    ``(-R[0,1], R[1,1]) = cos(psi) (sin(theta), cos(theta))``.  So
+    ``psi = asin(R[2,1])``, evaluated as
+    ``atan2(R[2,1], hypot(R[2,0], R[2,2]))``, which is the same angle but stays
+    accurate near psi = +-90 deg; ``phi = atan2(-R[2,0], R[2,2])`` and
+    ``theta = atan2(-R[0,1], R[1,1])``.  At psi = +-90 deg (gimbal lock) only
+    ``theta +- phi`` is defined.
+    """
+    rot = quaternion_to_matrix(quat)
+    psi = np.arctan2(rot[..., 2, 1], np.hypot(rot[..., 2, 0], rot[..., 2, 2]))
+    phi = np.arctan2(-rot[..., 2, 0], rot[..., 2, 2])
+    theta = np.arctan2(-rot[..., 0, 1], rot[..., 1, 1])
+    return psi, phi, theta
+
+
+# ---------------------------------------------------------------------------
+# Right-hand sides
+# ---------------------------------------------------------------------------
+
+
+def _rate_derivatives(p, q, r, body5, load6):
+    """Euler's equations of a gyrostat, seed eq. (1), solved for p', q', r'."""
+    d1, d2, d3, lam, _mass = body5
+    m1, m2, m3 = load6[0], load6[1], load6[2]
+    dp = (m1 - (d3 - d2) * q * r - lam * q) / d1
+    dq = (m2 - (d1 - d3) * r * p + lam * p) / d2
+    dr = (m3 - (d2 - d1) * p * q) / d3
+    return dp, dq, dr
+
+
+def rhs_euler(t, y, body5, load6):
+    """Right-hand side of the truth model with 3-1-2 Euler-angle kinematics.
+
+    Parameters
+    ----------
+    t : float
+        Time (s); unused (the loads are constant on a segment) but kept for
+        the :func:`scipy.integrate.solve_ivp` signature.
+    y : array_like, shape (12,) or (12, k)
+        State ``p, q, r, psi, phi, theta, v1, v2, v3, x1, x2, x3``
+        (rad/s, rad, m/s, m; v and x inertial).  A second axis evaluates k
+        states at once (``solve_ivp(..., vectorized=True)``).
+    body5 : sequence of 5 floats
+        ``D1, D2, D3`` principal inertias (kg m^2), ``lam`` effective axial
+        gyrostatic momentum ``lambda3 - e H l^2 cos(sigma)`` (N m s) and
+        ``mass`` (kg).
+    load6 : sequence of 6 floats
+        Body-fixed torque ``M1, M2, M3`` (N m) and force ``f1, f2, f3`` (N).
+
+    Returns
+    -------
+    ndarray, shape like ``y``
+        Time derivative of the state.
+
+    Notes
+    -----
+    Seed eq. (1) for the rates, seed eq. (5) for the angles::
+
+        psi'   = p cos(phi) + r sin(phi)
+        phi'   = q - (r cos(phi) - p sin(phi)) tan(psi)
+        theta' = (r cos(phi) - p sin(phi)) sec(psi)
+
+    and the exact rotation of seed eq. (12): ``v' = R f / m``, ``x' = v``,
+    ``R = R3(theta) R1(psi) R2(phi)`` (:func:`rotation_matrix`).  The
+    kinematics are singular at psi = +-90 deg; see :func:`rhs_quaternion`.
+    """
+    y = np.asarray(y, dtype=float)
+    p, q, r, psi, phi, theta = y[0], y[1], y[2], y[3], y[4], y[5]
+    f1, f2, f3 = load6[3], load6[4], load6[5]
+    mass = body5[4]
+    dp, dq, dr = _rate_derivatives(p, q, r, body5, load6)
+    cp, sp = np.cos(psi), np.sin(psi)
+    cf, sf = np.cos(phi), np.sin(phi)
+    ct, st = np.cos(theta), np.sin(theta)
+    axial = r * cf - p * sf
+    dpsi = p * cf + r * sf
+    dphi = q - axial * sp / cp
+    dtheta = axial / cp
+    # Body force rotated to inertial: rows of R (see rotation_matrix).
+    a1 = ((ct * cf - st * sp * sf) * f1 - st * cp * f2 + (ct * sf + st * sp * cf) * f3) / mass
+    a2 = ((st * cf + ct * sp * sf) * f1 + ct * cp * f2 + (st * sf - ct * sp * cf) * f3) / mass
+    a3 = (-cp * sf * f1 + sp * f2 + cp * cf * f3) / mass
+    return np.stack((dp, dq, dr, dpsi, dphi, dtheta, a1, a2, a3, y[6], y[7], y[8]))
+
+
+def rhs_quaternion(t, y, body5, load6):
+    """Right-hand side of the truth model with quaternion kinematics.
+
+    Parameters
+    ----------
+    t : float
+        Time (s); unused, kept for the :func:`scipy.integrate.solve_ivp`
+        signature.
+    y : array_like, shape (13,) or (13, k)
+        State ``p, q, r, q0, q1, q2, q3, v1, v2, v3, x1, x2, x3``: body rates
+        (rad/s), scalar-first body-to-inertial unit quaternion, inertial
+        velocity (m/s) and position (m).
+    body5 : sequence of 5 floats
+        ``D1, D2, D3`` (kg m^2), ``lam`` (N m s), ``mass`` (kg).
+    load6 : sequence of 6 floats
+        Body-fixed torque ``M1, M2, M3`` (N m) and force ``f1, f2, f3`` (N).
+
+    Returns
+    -------
+    ndarray, shape like ``y``
+        Time derivative of the state.
+
+    Notes
+    -----
+    Seed eq. (1) for the rates; ``quat' = 0.5 quat (x) (0, omega)`` with
+    ``omega = (p, q, r)`` in body axes, which is ``R' = R [omega]x`` for the
+    same body-to-inertial ``R`` as the 3-1-2 angles (MODEL.md); translation
+    ``v' = R f / m``, ``x' = v``.  There is no singularity.  The quaternion is
+    normalised before it rotates the force, so a slow drift of its norm does
+    not scale the acceleration.
+    """
+    y = np.asarray(y, dtype=float)
+    p, q, r = y[0], y[1], y[2]
+    norm = np.sqrt(y[3] * y[3] + y[4] * y[4] + y[5] * y[5] + y[6] * y[6])
+    q0, q1, q2, q3 = y[3] / norm, y[4] / norm, y[5] / norm, y[6] / norm
+    f1, f2, f3 = load6[3], load6[4], load6[5]
+    mass = body5[4]
+    dp, dq, dr = _rate_derivatives(p, q, r, body5, load6)
+    # 0.5 q (x) (0, omega) on the unnormalised quaternion (exact norm-preserving flow).
+    dq0 = -0.5 * (y[4] * p + y[5] * q + y[6] * r)
+    dq1 = 0.5 * (y[3] * p + y[5] * r - y[6] * q)
+    dq2 = 0.5 * (y[3] * q + y[6] * p - y[4] * r)
+    dq3 = 0.5 * (y[3] * r + y[4] * q - y[5] * p)
+    a1 = ((1 - 2 * (q2 * q2 + q3 * q3)) * f1 + 2 * (q1 * q2 - q0 * q3) * f2
+          + 2 * (q1 * q3 + q0 * q2) * f3) / mass
+    a2 = (2 * (q1 * q2 + q0 * q3) * f1 + (1 - 2 * (q1 * q1 + q3 * q3)) * f2
+          + 2 * (q2 * q3 - q0 * q1) * f3) / mass
+    a3 = (2 * (q1 * q3 - q0 * q2) * f1 + 2 * (q2 * q3 + q0 * q1) * f2
+          + (1 - 2 * (q1 * q1 + q2 * q2)) * f3) / mass
+    return np.stack((dp, dq, dr, dq0, dq1, dq2, dq3, a1, a2, a3, y[7], y[8], y[9]))
+
+
+# ---------------------------------------------------------------------------
+# Argument validation (shared with spinaxis.linear)
+# ---------------------------------------------------------------------------
+
+
+def _as_vector(name, value, size):
+    """Return ``value`` as a finite float vector of length ``size``."""
+    try:
+        vec = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ModelError(f"{name}: must be a sequence of {size} numbers ({exc})") from None
+    if vec.shape != (size,):
+        raise ModelError(f"{name}: must have {size} components, got shape {vec.shape}")
+    if not np.all(np.isfinite(vec)):
+        raise ModelError(f"{name}: must be finite, got {vec.tolist()}")
+    return vec
+
+
+def _as_body(body5):
+    """Validate ``body5 = (D1, D2, D3, lam, mass)``; return a tuple of floats."""
+    body = _as_vector("body5", body5, 5)
+    if np.any(body[:3] <= 0):
+        raise ModelError(f"body5: inertias D1, D2, D3 must be > 0, got {body[:3].tolist()}")
+    if body[4] <= 0:
+        raise ModelError(f"body5: mass must be > 0, got {body[4]}")
+    return tuple(float(v) for v in body)
+
+
+def _as_schedule(schedule):
+    """Validate a schedule; return a list of ``(t_start, t_end, load6 tuple)``.
+
+    Segments must be contiguous (to a relative ``TIME_RTOL``); each segment's
+    start is snapped to the previous segment's end so the chain is exact.
+    """
+    if isinstance(schedule, (str, bytes)) or not isinstance(schedule, Sequence):
+        raise ModelError("schedule: must be a sequence of (t_start, t_end, load6) segments")
+    if len(schedule) == 0:
+        raise ModelError("schedule: must hold at least one segment")
+    segments = []
+    for k, segment in enumerate(schedule):
+        try:
+            t_start, t_end, load = segment
+        except (TypeError, ValueError):
+            raise ModelError(
+                f"schedule[{k}]: must be a (t_start, t_end, load6) triple"
+            ) from None
+        try:
+            t_start, t_end = float(t_start), float(t_end)
+        except (TypeError, ValueError):
+            raise ModelError(f"schedule[{k}]: t_start and t_end must be numbers") from None
+        if not (math.isfinite(t_start) and math.isfinite(t_end)):
+            raise ModelError(f"schedule[{k}]: t_start and t_end must be finite")
+        if not t_end > t_start:
+            raise ModelError(
+                f"schedule[{k}]: t_end ({t_end}) must be greater than t_start ({t_start})"
+            )
+        load = tuple(float(v) for v in _as_vector(f"schedule[{k}] load6", load, 6))
+        if segments:
+            previous_end = segments[-1][1]
+            scale = max(abs(previous_end), abs(t_start), 1.0)
+            if abs(t_start - previous_end) > TIME_RTOL * scale:
+                raise ModelError(
+                    f"schedule[{k}]: t_start ({t_start}) must equal the previous "
+                    f"segment's t_end ({previous_end}); segments must be contiguous"
+                )
+            t_start = previous_end
+            if not t_end > t_start:
+                raise ModelError(f"schedule[{k}]: t_end must be greater than t_start")
+        segments.append((t_start, t_end, load))
+    return segments
+
+
+def _as_times(name, t_eval, t_start, t_end):
+    """Validate sorted output times inside ``[t_start, t_end]``; clip round-off."""
+    try:
+        times = np.asarray(t_eval, dtype=float)
+    except (TypeError, ValueError):
+        raise ModelError(f"{name}: must be an array of numbers") from None
+    if times.ndim != 1 or times.size == 0:
+        raise ModelError(f"{name}: must be a non-empty 1-D array, got shape {times.shape}")
+    if not np.all(np.isfinite(times)):
+        raise ModelError(f"{name}: must be finite")
+    if np.any(np.diff(times) < 0):
+        raise ModelError(f"{name}: must be sorted in increasing order")
+    tol = TIME_RTOL * max(abs(t_start), abs(t_end), 1.0)
+    if times[0] < t_start - tol or times[-1] > t_end + tol:
+        raise ModelError(
+            f"{name}: must lie within the schedule [{t_start}, {t_end}] s, "
+            f"got [{times[0]}, {times[-1]}]"
+        )
+    return np.clip(times, t_start, t_end)
+
+
+def _segment_slices(times, segments):
+    """Index ranges of ``times`` per segment; a boundary time goes to the earlier one."""
+    slices = []
+    lo = 0
+    for k, (_t_start, t_end, _load) in enumerate(segments):
+        hi = times.size if k == len(segments) - 1 else int(np.searchsorted(times, t_end, "right"))
+        slices.append(slice(lo, hi))
+        lo = hi
+    return slices
+
+
+# ---------------------------------------------------------------------------
+# Integration
+# ---------------------------------------------------------------------------
+
+
+def _euler_singularity_event(t, y, body5, load6):
+    """Zero when |psi| reaches EULER_PSI_LIMIT (cos(psi) = cos(limit))."""
+    return math.cos(y[3]) - math.cos(EULER_PSI_LIMIT)
+
+
+_euler_singularity_event.terminal = True
+_euler_singularity_event.direction = -1
+
+
+def _solve_segment(fun, y0, t_start, t_end, body, load, options, events=None):
+    """One :func:`solve_ivp` call over a segment, with dense output."""
+    sol = solve_ivp(
+        fun,
+        (t_start, t_end),
+        y0,
+        args=(body, load),
+        dense_output=True,
+        events=events,
+        **options,
+    )
+    if sol.status < 0:
+        raise ModelError(
+            f"solve_ivp failed on the segment [{t_start}, {t_end}] s: {sol.message}"
+        )
+    return sol
+
+
+def _integrate_euler(y0, body, segments, times, options):
+    if abs(y0[3]) >= EULER_PSI_LIMIT:
+        raise ModelError(
+            f"state0: psi = {math.degrees(y0[3]):.3f} deg is at or beyond the 3-1-2 "
+            f"singularity limit of {math.degrees(EULER_PSI_LIMIT):.0f} deg; "
+            "use kinematics='quaternion'"
+        )
+    out = np.empty((times.size, 12))
+    y = y0
+    for (t_start, t_end, load), part in zip(segments, _segment_slices(times, segments)):
+        sol = _solve_segment(
+            rhs_euler, y, t_start, t_end, body, load, options, events=_euler_singularity_event
+        )
+        if sol.status == 1:
+            t_hit = float(sol.t_events[0][0])
+            raise ModelError(
+                f"Euler (3-1-2) kinematics reached |psi| = "
+                f"{math.degrees(EULER_PSI_LIMIT):.0f} deg at t = {t_hit:.6g} s, near the "
+                "singularity at 90 deg; use kinematics='quaternion' for large angles"
+            )
+        if part.stop > part.start:
+            out[part] = sol.sol(times[part]).T
+        y = sol.y[:, -1]
+    return out
+
+
+def _unwrap_grid(sol):
+    """Sample times fine enough that the body turns < UNWRAP_MAX_ROTATION between them."""
+    steps = sol.t
+    rate = np.linalg.norm(sol.y[0:3], axis=0)
+    rate = np.maximum(rate[:-1], rate[1:])
+    pieces = np.maximum(1, np.ceil(rate * np.diff(steps) / UNWRAP_MAX_ROTATION)).astype(int)
+    grid = [steps[:1]]
+    for a, b, n in zip(steps[:-1], steps[1:], pieces):
+        grid.append(np.linspace(a, b, n + 1)[1:])
+    return np.concatenate(grid)
+
+
+def _integrate_quaternion(y0, body, segments, times, options):
+    quat = angles_to_quaternion(y0[3], y0[4], y0[5])
+    z = np.concatenate((y0[0:3], quat, y0[6:12]))
+    theta_ref = float(y0[5])
+    out = np.empty((times.size, 12))
+    for (t_start, t_end, load), part in zip(segments, _segment_slices(times, segments)):
+        sol = _solve_segment(rhs_quaternion, z, t_start, t_end, body, load, options)
+        # Recover theta continuously: unwrap on a grid of the solver's steps,
+        # refined so consecutive samples differ by < UNWRAP_MAX_ROTATION, plus
+        # the requested output times.
+        wanted = times[part]
+        grid = np.union1d(_unwrap_grid(sol), wanted)
+        states = sol.sol(grid)
+        psi, phi, theta = quaternion_to_angles(states[3:7].T)
+        theta = np.unwrap(theta)
+        theta += 2 * np.pi * np.round((theta_ref - theta[0]) / (2 * np.pi))
+        theta_ref = float(theta[-1])
+        if wanted.size:
+            at = np.searchsorted(grid, wanted)
+            out[part, 0:3] = states[0:3, at].T
+            out[part, 3] = psi[at]
+            out[part, 4] = phi[at]
+            out[part, 5] = theta[at]
+            out[part, 6:12] = states[7:13, at].T
+        z = sol.y[:, -1].copy()
+        z[3:7] /= np.linalg.norm(z[3:7])
+    return out
+
+
+def integrate(
+    state0,
+    body5,
+    schedule,
+    t_eval,
+    *,
+    rtol=1e-10,
+    atol=1e-12,
+    method="DOP853",
+    kinematics="euler",
+):
+    """Integrate the nonlinear truth model over a piecewise-constant load schedule.
+
+    Parameters
+    ----------
+    state0 : sequence of 12 floats
+        Initial state ``p, q, r, psi, phi, theta, v1, v2, v3, x1, x2, x3``
+        at the schedule's start (rad/s, rad, m/s, m; v and x inertial).
+    body5 : sequence of 5 floats
+        ``D1, D2, D3`` principal inertias (kg m^2, > 0), ``lam`` effective
+        axial gyrostatic momentum ``lambda3 - e H l^2 cos(sigma)`` (N m s),
+        ``mass`` (kg, > 0).
+    schedule : sequence of (t_start, t_end, load6)
+        Contiguous segments (s) with constant body-fixed loads
+        ``load6 = (M1, M2, M3, f1, f2, f3)`` (N m, N).  Any ``M3`` and
+        ``D1 != D2`` are supported.
+    t_eval : array_like, shape (N,)
+        Output times (s), sorted, inside ``[schedule[0][0], schedule[-1][1]]``.
+    rtol, atol : float, optional
+        Relative and absolute tolerances of :func:`scipy.integrate.solve_ivp`
+        (default 1e-10 and 1e-12).
+    method : str, optional
+        :func:`scipy.integrate.solve_ivp` method, default ``"DOP853"``.
+    kinematics : {"euler", "quaternion"}, optional
+        ``"euler"`` integrates the 3-1-2 angles (seed eq. (5)) directly and
+        raises near their singularity; ``"quaternion"`` integrates a unit
+        quaternion and converts to 3-1-2 angles for output.
+
+    Returns
+    -------
+    ndarray, shape (N, 12)
+        State at each ``t_eval``, columns in the order of ``state0``.
+        With ``kinematics="quaternion"`` the output angles are the principal
+        branch (``psi`` in [-pi/2, pi/2], ``phi`` in (-pi, pi]) and ``theta``
+        is unwrapped continuously, starting from the branch nearest to
+        ``state0``'s theta.
+
+    Raises
+    ------
+    spinaxis.errors.ModelError
+        If an argument is invalid (the message names it), if the Euler
+        kinematics reach ``|psi| = EULER_PSI_LIMIT`` (89 deg; the message
+        suggests ``kinematics="quaternion"``), or if ``solve_ivp`` fails (its
+        message is included).
+
+    Notes
+    -----
+    Equations: seed eqs. (1), (5) and the exact rotation of (12); see
+    :func:`rhs_euler` and :func:`rhs_quaternion`, and MODEL.md, "Governing
+    equations".  Each segment is a separate ``solve_ivp`` call from
+    ``t_start`` to ``t_end``; its final state (the solver's last step, not an
+    interpolant) starts the next one, so a load discontinuity never falls
+    inside a step.  Output values come from the solver's dense output.  A
+    time on a segment boundary is reported from the earlier segment (the
+    state is continuous there).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> body = (10.0, 10.0, 16.0, 1.5, 100.0)
+    >>> state0 = (0.01, 0.0, 2.0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    >>> out = integrate(state0, body, [(0.0, 1.0, (0, 0, 0, 0, 0, 50.0))], [0.0, 1.0])
+    >>> out.shape
+    (2, 12)
+    >>> round(float(out[-1, 8]), 6)  # v3 = f3 t / m to first order
+    0.5
+    """
+    y0 = _as_vector("state0", state0, 12)
+    body = _as_body(body5)
+    segments = _as_schedule(schedule)
+    times = _as_times("t_eval", t_eval, segments[0][0], segments[-1][1])
+    for name, value in (("rtol", rtol), ("atol", atol)):
+        if not (isinstance(value, numbers.Real) and math.isfinite(value) and value > 0):
+            raise ModelError(f"{name}: must be a finite number > 0, got {value!r}")
+    if method not in SOLVER_METHODS:
+        raise ModelError(f"method: must be one of {', '.join(SOLVER_METHODS)}, got {method!r}")
+    if kinematics not in KINEMATICS:
+        raise ModelError(f"kinematics: must be 'euler' or 'quaternion', got {kinematics!r}")
+    options = {"rtol": float(rtol), "atol": float(atol), "method": method}
+    if kinematics == "euler":
+        return _integrate_euler(y0, body, segments, times, options)
+    return _integrate_quaternion(y0, body, segments, times, options)
+
+
+# ---------------------------------------------------------------------------
+# Invariants
+# ---------------------------------------------------------------------------
+
+
+def angular_momentum(state, body5):
+    """Inertial-frame angular momentum of the gyrostat.
+
+    Parameters
+    ----------
+    state : array_like, shape (..., 12)
+        State(s) ``p, q, r, psi, phi, theta, ...`` (rad/s, rad); for example
+        the output of :func:`integrate`.
+    body5 : sequence of 5 floats
+        ``D1, D2, D3`` (kg m^2), ``lam`` (N m s), ``mass`` (kg).
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+        ``H = R (D1 p, D2 q, D3 r + lam)`` (N m s), the body angular momentum
+        including the rotor's ``lam`` along body z, rotated to inertial axes
+        by :func:`rotation_matrix`.
+
+    Notes
+    -----
+    Seed eq. (1) is ``dH_b/dt + omega x H_b = M`` with
+    ``H_b = (D1 p, D2 q, D3 r + lam)``, so with zero torque ``H`` is constant
+    in inertial axes (vector and magnitude).
+    """
+    state = np.asarray(state, dtype=float)
+    d1, d2, d3, lam, _mass = (float(v) for v in body5)
+    h_body = np.stack((d1 * state[..., 0], d2 * state[..., 1], d3 * state[..., 2] + lam), axis=-1)
+    rot = rotation_matrix(state[..., 3], state[..., 4], state[..., 5])
+    return np.einsum("...ij,...j->...i", rot, h_body)
+
+
+def kinetic_energy(state, body5):
+    """Rotational kinetic energy of the rigid carrier, ``0.5 omega . D omega``.
+
+    Parameters
+    ----------
+    state : array_like, shape (..., 12)
+        State(s); only ``p, q, r`` (rad/s) are used.
+    body5 : sequence of 5 floats
+        ``D1, D2, D3`` (kg m^2), ``lam`` (N m s), ``mass`` (kg).
+
+    Returns
+    -------
+    ndarray, shape (...)
+        ``0.5 (D1 p^2 + D2 q^2 + D3 r^2)`` (J).
+
+    Notes
+    -----
+    From seed eq. (1), ``d/dt (0.5 omega . D omega) = omega . (M - omega x
+    H_b) = omega . M`` because ``omega . (omega x H_b) = 0`` for any ``lam``.
+    So with zero torque this quantity is conserved even for a gyrostat; the
+    rotor's own (constant) energy is not included.
+    """
+    state = np.asarray(state, dtype=float)
+    d1, d2, d3 = (float(v) for v in tuple(body5)[:3])
+    p, q, r = state[..., 0], state[..., 1], state[..., 2]
+    return 0.5 * (d1 * p * p + d2 * q * q + d3 * r * r)
