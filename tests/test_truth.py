@@ -179,6 +179,26 @@ def test_euler_and_quaternion_agree_on_reference_case():
     np.testing.assert_allclose(quat[-1, 5], 0.3 + 2.0 * 60.0, atol=0.05)
 
 
+def test_euler_and_quaternion_agree_over_segments_with_axial_torque():
+    """D1 != D2, M3 != 0 on some segments, theta0 on another branch (-9 rad):
+    theta from the quaternion must stay continuous across segment restarts."""
+    body = (10.0, 12.0, 16.0, -0.5, 100.0)
+    state0 = (0.02, 0.01, 3.0, 0.05, -0.03, -9.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    schedule = [
+        (0.0, 7.0, (0.05, 0.0, 0.2, 0.0, 0.0, 20.0)),
+        (7.0, 12.5, (0.0, -0.04, -0.3, 0.1, 0.0, 20.0)),
+        (12.5, 20.0, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)),
+    ]
+    t = np.linspace(0.0, 20.0, 9)  # 2.5 s apart: > 7 rad of spin between samples
+    euler = truth.integrate(state0, body, schedule, t, rtol=1e-12, atol=1e-14)
+    quat = truth.integrate(state0, body, schedule, t, rtol=1e-12, atol=1e-14,
+                           kinematics="quaternion")
+    # Measured: rates 7e-15, angles 2.6e-12 rad, velocity and position 6e-12.
+    np.testing.assert_allclose(quat[:, 0:6], euler[:, 0:6], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(quat[:, 6:12], euler[:, 6:12], rtol=0, atol=1e-9)
+    assert quat[0, 5] == -9.0 and euler[-1, 5] > 50.0
+
+
 def test_large_angle_quaternion_exact_and_euler_raises():
     """Rotation about body x alone (q = r = 0, lam = 0) is an exact solution of
     seed eq. (1) with p constant, for D1 != D2.  Body x stays on inertial x, so

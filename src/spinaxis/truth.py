@@ -512,11 +512,14 @@ def _unwrap_grid(sol):
     steps = sol.t
     rate = np.linalg.norm(sol.y[0:3], axis=0)
     rate = np.maximum(rate[:-1], rate[1:])
-    pieces = np.maximum(1, np.ceil(rate * np.diff(steps) / UNWRAP_MAX_ROTATION)).astype(int)
-    grid = [steps[:1]]
-    for a, b, n in zip(steps[:-1], steps[1:], pieces):
-        grid.append(np.linspace(a, b, n + 1)[1:])
-    return np.concatenate(grid)
+    width = np.diff(steps)
+    pieces = np.maximum(1, np.ceil(rate * width / UNWRAP_MAX_ROTATION)).astype(int)
+    # Step k contributes the points t_k + (j / n_k) h_k, j = 1 .. n_k.
+    step = np.repeat(np.arange(pieces.size), pieces)
+    j = np.arange(step.size) - np.repeat(np.cumsum(pieces) - pieces, pieces) + 1
+    inner = steps[step] + (j / pieces[step]) * width[step]
+    inner[np.cumsum(pieces) - 1] = steps[1:]  # step ends exactly, no round-off
+    return np.concatenate((steps[:1], inner))
 
 
 def _integrate_quaternion(y0, body, segments, times, options):
@@ -618,11 +621,11 @@ def integrate(
     --------
     >>> import numpy as np
     >>> body = (10.0, 10.0, 16.0, 1.5, 100.0)
-    >>> state0 = (0.01, 0.0, 2.0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    >>> state0 = (0.0, 0.0, 2.0, 0, 0, 0, 0, 0, 0, 0, 0, 0)  # pure spin
     >>> out = integrate(state0, body, [(0.0, 1.0, (0, 0, 0, 0, 0, 50.0))], [0.0, 1.0])
     >>> out.shape
     (2, 12)
-    >>> round(float(out[-1, 8]), 6)  # v3 = f3 t / m to first order
+    >>> round(float(out[-1, 8]), 9)  # v3 = f3 t / m
     0.5
     """
     y0 = _as_vector("state0", state0, 12)
