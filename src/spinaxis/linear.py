@@ -1,0 +1,484 @@
+"""Linearised model as a linear time-invariant (LTI) state-space system.
+
+MODEL.md, "The same model as a linear time-invariant system".  In a frame
+that turns with ``theta(t) = theta0 + r0 t`` write the inertial transverse
+velocity and position as ``w = v1 + i v2 = e^{i theta} u`` and
+``xi = x1 + i x2 = e^{i theta} rho``.  With ``Gamma = psi + i phi``,
+``f = f1 + i f2``, ``a1 = ((D3 - D2) r0 + lam) / D1`` and
+``a2 = ((D3 - D1) r0 + lam) / D2`` the small-angle model is::
+
+    p'   = M1/D1 - a1 q              q'   = M2/D2 + a2 p
+    psi' = p + r0 phi                phi' = q - r0 psi
+    u'   = -i r0 u + (f - i f3 Gamma)/m
+    rho' = u - i r0 rho
+    v3'  = (f3 - Im(conj(f) Gamma))/m = (f3 - f1 phi + f2 psi)/m
+    x3'  = v3
+
+with the 10 real states ``x = [p, q, psi, phi, Re u, Im u, Re rho, Im rho,
+v3, x3]`` and the inputs ``[M1, M2, f1, f2, f3]``.  The force also enters
+the state matrix through ``Gamma`` (``f3 Gamma`` and ``conj(f) Gamma``), so
+the system is LTI per load segment: ``A`` depends on the segment's force.
+
+This is the seed paper's linearisation (eqs. (1) with ``r = r0``, (6) and the
+corrected (12)) written as ``x' = A x + B u``; its exact solution for constant
+inputs is the matrix exponential of the augmented matrix ``[[A, B], [0, 0]]``
+(Van Loan), which reproduces the closed forms of :mod:`spinaxis.analytic` to
+round-off.  The axial rate ``r`` stays ``r0``: an axial torque ``M3`` is not
+part of the model and raises :class:`~spinaxis.errors.ModelError`.
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import control
+import numpy as np
+import scipy.linalg
+
+from .errors import ModelError
+from .truth import _as_body, _as_schedule, _as_times, _as_vector, _segment_slices
+
+__all__ = [
+    "STATE_NAMES",
+    "INPUT_NAMES",
+    "nutation_coefficients",
+    "input_vector",
+    "matrices",
+    "state_space",
+    "discretise",
+    "to_linear_state",
+    "from_linear_state",
+    "propagate",
+    "propagate_schedule",
+]
+
+#: Names of the 10 linear states, in order (rad/s, rad, m/s, m).
+STATE_NAMES = ("p", "q", "psi", "phi", "u_re", "u_im", "rho_re", "rho_im", "v3", "x3")
+
+#: Names of the 5 inputs, in order (N m, N).
+INPUT_NAMES = ("M1", "M2", "f1", "f2", "f3")
+
+#: Number of time points whose augmented exponentials are computed per batch.
+_EXPM_BATCH = 2048
+
+_N_STATES = len(STATE_NAMES)
+_N_INPUTS = len(INPUT_NAMES)
+
+
+def _as_load(load6):
+    """Validate a load for the linear model (``M3`` must be 0)."""
+    load = _as_vector("load6", load6, 6)
+    if load[2] != 0.0:
+        raise ModelError(
+            f"load6: the linear model needs M3 = 0 (got M3 = {load[2]} N m): an axial "
+            "torque changes the spin rate, which the linearisation holds at r0; "
+            "use model='numeric' (spinaxis.truth)"
+        )
+    return tuple(float(v) for v in load)
+
+
+def _as_rate(r0):
+    if not isinstance(r0, numbers.Real) or not np.isfinite(r0):
+        raise ModelError(f"r0: must be a finite number (rad/s), got {r0!r}")
+    return float(r0)
+
+
+def nutation_coefficients(body5, r0):
+    """Coefficients ``a1, a2`` of the linearised transverse rate equations.
+
+    Parameters
+    ----------
+    body5 : sequence of 5 floats
+        ``D1, D2, D3`` (kg m^2), ``lam`` (N m s), ``mass`` (kg).
+    r0 : float
+        Spin rate (rad/s).
+
+    Returns
+    -------
+    a1, a2 : float
+        ``a1 = ((D3 - D2) r0 + lam) / D1`` and ``a2 = ((D3 - D1) r0 + lam) / D2``
+        (rad/s), so that ``p' = M1/D1 - a1 q`` and ``q' = M2/D2 + a2 p``
+        (seed eq. (1) with ``r = r0``; MODEL.md, "Closed forms").  The body
+        nutation frequency is ``Omega = sqrt(a1) sqrt(a2)``; the spin is
+        unstable when ``a1 a2 < 0``.
+    """
+    d1, d2, d3, lam, _mass = _as_body(body5)
+    r0 = _as_rate(r0)
+    return ((d3 - d2) * r0 + lam) / d1, ((d3 - d1) * r0 + lam) / d2
+
+
+def input_vector(load6):
+    """Input vector ``[M1, M2, f1, f2, f3]`` of a load.
+
+    Parameters
+    ----------
+    load6 : sequence of 6 floats
+        ``M1, M2, M3`` (N m, ``M3`` must be 0) and ``f1, f2, f3`` (N).
+
+    Returns
+    -------
+    ndarray, shape (5,)
+        The inputs in :data:`INPUT_NAMES` order.
+    """
+    m1, m2, _m3, f1, f2, f3 = _as_load(load6)
+    return np.array([m1, m2, f1, f2, f3])
+
+
+def _build(body5, r0, load6):
+    """Validated (A, B) without re-validation by callers."""
+    d1, d2, _d3, _lam, mass = body = _as_body(body5)
+    r0 = _as_rate(r0)
+    _m1, _m2, _m3, f1, f2, f3 = _as_load(load6)
+    a1, a2 = nutation_coefficients(body, r0)
+    ip, iq, ipsi, iphi, iur, iui, irr, iri, iv3, ix3 = range(_N_STATES)
+    a = np.zeros((_N_STATES, _N_STATES))
+    # p' = -a1 q, q' = a2 p
+    a[ip, iq] = -a1
+    a[iq, ip] = a2
+    # Gamma' = (p + i q) - i r0 Gamma
+    a[ipsi, ip] = 1.0
+    a[ipsi, iphi] = r0
+    a[iphi, iq] = 1.0
+    a[iphi, ipsi] = -r0
+    # u' = -i r0 u - i f3 Gamma / m  (+ f/m input);  -i f3 (psi + i phi) = f3 phi - i f3 psi
+    a[iur, iui] = r0
+    a[iui, iur] = -r0
+    a[iur, iphi] = f3 / mass
+    a[iui, ipsi] = -f3 / mass
+    # rho' = u - i r0 rho
+    a[irr, iur] = 1.0
+    a[iri, iui] = 1.0
+    a[irr, iri] = r0
+    a[iri, irr] = -r0
+    # v3' = (f3 - f1 phi + f2 psi) / m,  x3' = v3
+    a[iv3, iphi] = -f1 / mass
+    a[iv3, ipsi] = f2 / mass
+    a[ix3, iv3] = 1.0
+    b = np.zeros((_N_STATES, _N_INPUTS))
+    b[ip, 0] = 1.0 / d1
+    b[iq, 1] = 1.0 / d2
+    b[iur, 2] = 1.0 / mass
+    b[iui, 3] = 1.0 / mass
+    b[iv3, 4] = 1.0 / mass
+    return a, b
+
+
+def matrices(body5, r0, load6):
+    """State and input matrices of the linearised model on one load segment.
+
+    Parameters
+    ----------
+    body5 : sequence of 5 floats
+        ``D1, D2, D3`` principal inertias (kg m^2), ``lam`` effective axial
+        gyrostatic momentum (N m s), ``mass`` (kg).
+    r0 : float
+        Spin rate about body z (rad/s), held constant.
+    load6 : sequence of 6 floats
+        ``M1, M2, M3`` (N m) and ``f1, f2, f3`` (N), body-fixed.  The force
+        enters ``A``; ``M3`` must be 0.
+
+    Returns
+    -------
+    A : ndarray, shape (10, 10)
+        State matrix for the states :data:`STATE_NAMES`.
+    B : ndarray, shape (10, 5)
+        Input matrix for the inputs :data:`INPUT_NAMES`.
+
+    Raises
+    ------
+    spinaxis.errors.ModelError
+        If an argument is invalid or ``M3 != 0``.
+
+    Notes
+    -----
+    MODEL.md, "The same model as a linear time-invariant system".  The
+    eigenvalues of ``A`` are ``+-i Omega`` (``Omega^2 = a1 a2``, see
+    :func:`nutation_coefficients`), ``+-i r0`` three times (attitude,
+    velocity and position in the turning frame) and ``0`` twice (axial
+    velocity and position); the ``+-i r0`` and ``0`` eigenvalues are
+    defective (Jordan blocks), because ``rho`` integrates ``u`` and ``x3``
+    integrates ``v3``.
+
+    Examples
+    --------
+    >>> A, B = matrices((10.0, 10.0, 16.0, 1.5, 100.0), 2.0, (0, 0, 0, 0, 0, 50.0))
+    >>> A.shape, B.shape
+    ((10, 10), (10, 5))
+    """
+    return _build(body5, r0, load6)
+
+
+def state_space(body5, r0, load6):
+    """The linearised model as a python-control ``StateSpace``.
+
+    Parameters
+    ----------
+    body5 : sequence of 5 floats
+        ``D1, D2, D3`` (kg m^2), ``lam`` (N m s), ``mass`` (kg).
+    r0 : float
+        Spin rate (rad/s).
+    load6 : sequence of 6 floats
+        ``M1, M2, M3`` (N m, ``M3 = 0``) and ``f1, f2, f3`` (N); the force
+        fixes ``A`` (see :func:`matrices`).
+
+    Returns
+    -------
+    control.StateSpace
+        ``x' = A x + B u``, ``y = x`` (``C = I``, ``D = 0``), with the states
+        and outputs named :data:`STATE_NAMES` and the inputs
+        :data:`INPUT_NAMES`.  Drive it with :func:`input_vector` of the same
+        load for a constant-load response.
+
+    Raises
+    ------
+    spinaxis.errors.ModelError
+        If an argument is invalid or ``M3 != 0``.
+    """
+    a, b = _build(body5, r0, load6)
+    return control.ss(
+        a,
+        b,
+        np.eye(_N_STATES),
+        np.zeros((_N_STATES, _N_INPUTS)),
+        states=list(STATE_NAMES),
+        inputs=list(INPUT_NAMES),
+        outputs=list(STATE_NAMES),
+        name="spinaxis_linear",
+    )
+
+
+def _augmented(a, b):
+    """Van Loan matrix ``[[A, B], [0, 0]]`` of shape (15, 15)."""
+    n, k = b.shape
+    m = np.zeros((n + k, n + k))
+    m[:n, :n] = a
+    m[:n, n:] = b
+    return m
+
+
+def discretise(body5, r0, load6, dt):
+    """Exact zero-order-hold discretisation over one step.
+
+    Parameters
+    ----------
+    body5 : sequence of 5 floats
+        ``D1, D2, D3`` (kg m^2), ``lam`` (N m s), ``mass`` (kg).
+    r0 : float
+        Spin rate (rad/s).
+    load6 : sequence of 6 floats
+        ``M1, M2, M3`` (N m, ``M3 = 0``) and ``f1, f2, f3`` (N).
+    dt : float
+        Step (s), > 0.
+
+    Returns
+    -------
+    F : ndarray, shape (10, 10)
+        ``expm(A dt)``.
+    G : ndarray, shape (10, 5)
+        ``integral_0^dt expm(A s) ds B``, so that
+        ``x[k+1] = F x[k] + G u`` for inputs constant over the step.
+
+    Raises
+    ------
+    spinaxis.errors.ModelError
+        If an argument is invalid or ``M3 != 0``.
+
+    Notes
+    -----
+    Both blocks come from one exponential (Van Loan, 1978):
+    ``expm([[A, B], [0, 0]] dt) = [[F, G], [0, I]]`` (MODEL.md, "Kalman
+    filter").
+
+    References
+    ----------
+    C. F. Van Loan, "Computing integrals involving the matrix exponential",
+    IEEE Trans. Automatic Control 23(3), 1978.
+    """
+    if not isinstance(dt, numbers.Real) or not np.isfinite(dt) or dt <= 0:
+        raise ModelError(f"dt: must be a finite number > 0 (s), got {dt!r}")
+    a, b = _build(body5, r0, load6)
+    e = scipy.linalg.expm(_augmented(a, b) * float(dt))
+    return e[:_N_STATES, :_N_STATES], e[:_N_STATES, _N_STATES:]
+
+
+def to_linear_state(state12, theta=None):
+    """Convert 12-component states to the 10 linear states.
+
+    Parameters
+    ----------
+    state12 : array_like, shape (..., 12)
+        ``p, q, r, psi, phi, theta, v1, v2, v3, x1, x2, x3`` (rad/s, rad,
+        m/s, m; v and x inertial).
+    theta : float or array_like, optional
+        Angle (rad) of the turning frame; defaults to the state's own theta.
+
+    Returns
+    -------
+    ndarray, shape (..., 10)
+        ``p, q, psi, phi, Re u, Im u, Re rho, Im rho, v3, x3`` with
+        ``u = e^{-i theta} (v1 + i v2)`` and ``rho = e^{-i theta} (x1 + i x2)``.
+        ``r`` is dropped (it is the model parameter ``r0``).
+    """
+    s = np.asarray(state12, dtype=float)
+    if s.shape[-1:] != (12,):
+        raise ModelError(f"state12: last axis must have 12 components, got shape {s.shape}")
+    th = s[..., 5] if theta is None else np.asarray(theta, dtype=float)
+    turn = np.exp(-1j * th)
+    u = turn * (s[..., 6] + 1j * s[..., 7])
+    rho = turn * (s[..., 9] + 1j * s[..., 10])
+    parts = (s[..., 0], s[..., 1], s[..., 3], s[..., 4], u.real, u.imag, rho.real, rho.imag,
+             s[..., 8], s[..., 11])
+    return np.stack(np.broadcast_arrays(*parts), axis=-1)
+
+
+def from_linear_state(x10, r0, theta):
+    """Convert 10 linear states back to the 12 components.
+
+    Parameters
+    ----------
+    x10 : array_like, shape (..., 10)
+        ``p, q, psi, phi, Re u, Im u, Re rho, Im rho, v3, x3``.
+    r0 : float or array_like
+        Spin rate (rad/s), returned as ``r``.
+    theta : float or array_like
+        Spin angle (rad) of the turning frame, broadcast against ``x10[..., 0]``.
+
+    Returns
+    -------
+    tuple of 12 ndarrays
+        ``p, q, r, psi, phi, theta, v1, v2, v3, x1, x2, x3`` with
+        ``v1 + i v2 = e^{i theta} u`` and ``x1 + i x2 = e^{i theta} rho``.
+    """
+    x = np.asarray(x10, dtype=float)
+    if x.shape[-1:] != (10,):
+        raise ModelError(f"x10: last axis must have 10 components, got shape {x.shape}")
+    th = np.asarray(theta, dtype=float)
+    turn = np.exp(1j * th)
+    w = turn * (x[..., 4] + 1j * x[..., 5])
+    xi = turn * (x[..., 6] + 1j * x[..., 7])
+    r = np.asarray(r0, dtype=float)
+    parts = (x[..., 0], x[..., 1], r, x[..., 2], x[..., 3], th, w.real, w.imag, x[..., 8],
+             xi.real, xi.imag, x[..., 9])
+    return tuple(np.array(v) for v in np.broadcast_arrays(*parts))
+
+
+def _propagate_validated(y0, body, load, times):
+    """Exact solution at ``times`` (relative, any shape) from the 12-state ``y0``."""
+    r0, theta0 = float(y0[2]), float(y0[5])
+    a, b = _build(body, r0, load)
+    m = _augmented(a, b)
+    z0 = np.concatenate((to_linear_state(y0), input_vector(load)))
+    flat = times.reshape(-1)
+    x = np.empty((flat.size, _N_STATES))
+    for start in range(0, flat.size, _EXPM_BATCH):
+        chunk = flat[start:start + _EXPM_BATCH]
+        e = scipy.linalg.expm(chunk[:, None, None] * m)
+        x[start:start + chunk.size] = (e[:, :_N_STATES, :] @ z0)
+    x = x.reshape(times.shape + (_N_STATES,))
+    return from_linear_state(x, r0, theta0 + r0 * times)
+
+
+def propagate(state0_12, body5, load6, t):
+    """Exact solution of the linear model for one constant load.
+
+    Parameters
+    ----------
+    state0_12 : sequence of 12 floats
+        State at the segment start ``p, q, r, psi, phi, theta, v1, v2, v3,
+        x1, x2, x3`` (rad/s, rad, m/s, m; inertial v and x).  Its ``r`` is
+        the spin rate ``r0`` of the linearisation.
+    body5 : sequence of 5 floats
+        ``D1, D2, D3`` (kg m^2), ``lam`` (N m s), ``mass`` (kg).
+    load6 : sequence of 6 floats
+        ``M1, M2, M3`` (N m) and ``f1, f2, f3`` (N), body-fixed; ``M3`` must
+        be 0.
+    t : float or array_like
+        Times (s) relative to the segment start.
+
+    Returns
+    -------
+    tuple of 12 ndarrays, each of shape ``np.shape(t)``
+        ``p, q, r, psi, phi, theta, v1, v2, v3, x1, x2, x3`` with ``r = r0``
+        and ``theta = theta0 + r0 t``.
+
+    Raises
+    ------
+    spinaxis.errors.ModelError
+        If an argument is invalid, or if ``M3 != 0`` (the linear model needs
+        ``M3 = 0``; use ``model='numeric'``).
+
+    Notes
+    -----
+    ``x(t) = [I 0] expm([[A, B], [0, 0]] t) [x0; u]`` for each ``t``
+    (MODEL.md: the augmented exponential), with ``A, B`` of
+    :func:`matrices`; exact for the linearised model, whatever ``t``.
+
+    Examples
+    --------
+    >>> body = (10.0, 10.0, 16.0, 1.5, 100.0)
+    >>> state0 = (0, 0, 2.0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    >>> out = propagate(state0, body, (0, 0, 0, 0, 0, 50.0), 2.0)
+    >>> round(float(out[8]), 12), round(float(out[11]), 12)  # v3 = f3 t/m, x3 = f3 t^2/2m
+    (1.0, 1.0)
+    """
+    y0 = _as_vector("state0_12", state0_12, 12)
+    body = _as_body(body5)
+    load = _as_load(load6)
+    try:
+        times = np.asarray(t, dtype=float)
+    except (TypeError, ValueError):
+        raise ModelError("t: must be a number or an array of numbers (s)") from None
+    if not np.all(np.isfinite(times)):
+        raise ModelError("t: must be finite")
+    return _propagate_validated(y0, body, load, times)
+
+
+def propagate_schedule(state0_12, body5, schedule, t_eval):
+    """Exact solution of the linear model over a piecewise-constant schedule.
+
+    Parameters
+    ----------
+    state0_12 : sequence of 12 floats
+        State at the schedule's start (rad/s, rad, m/s, m); its ``r`` is
+        ``r0`` throughout.
+    body5 : sequence of 5 floats
+        ``D1, D2, D3`` (kg m^2), ``lam`` (N m s), ``mass`` (kg).
+    schedule : sequence of (t_start, t_end, load6)
+        Contiguous segments (s) with constant loads ``(M1, M2, M3, f1, f2,
+        f3)`` (N m, N); every ``M3`` must be 0.
+    t_eval : array_like, shape (N,)
+        Output times (s, absolute), sorted, inside the schedule.
+
+    Returns
+    -------
+    tuple of 12 ndarrays, each of shape (N,)
+        ``p, q, r, psi, phi, theta, v1, v2, v3, x1, x2, x3`` at ``t_eval``.
+
+    Raises
+    ------
+    spinaxis.errors.ModelError
+        If an argument is invalid or a segment has ``M3 != 0``.
+
+    Notes
+    -----
+    Each segment is solved exactly by :func:`propagate` from the previous
+    segment's exact end state (``theta`` carries over), so the chain equals a
+    single segment when the loads are equal.  A time on a boundary is reported
+    from the earlier segment.
+    """
+    y = _as_vector("state0_12", state0_12, 12)
+    body = _as_body(body5)
+    segments = _as_schedule(schedule)
+    for k, (_t0, _t1, load) in enumerate(segments):
+        try:
+            _as_load(load)
+        except ModelError as exc:
+            raise ModelError(f"schedule[{k}] {exc}") from None
+    times = _as_times("t_eval", t_eval, segments[0][0], segments[-1][1])
+    out = np.empty((times.size, 12))
+    for (t_start, t_end, load), part in zip(segments, _segment_slices(times, segments)):
+        local = np.append(times[part] - t_start, t_end - t_start)
+        states = np.stack(_propagate_validated(y, body, load, local), axis=-1)
+        out[part] = states[:-1]
+        y = states[-1]
+    return tuple(out[:, k].copy() for k in range(12))
