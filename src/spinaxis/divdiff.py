@@ -287,9 +287,14 @@ class ExpBasis:
     recompute its exponentials; here every node's phasor ``e^{z t}`` is
     computed once per call, the residue coefficients of a combination are
     summed per node first (they depend on the parameters only), and each
-    time sample then costs one short polynomial per node.  Elements where
-    nodes come closer than :data:`SEPARATION` / t fall back to the robust
-    form, term by term, on those elements only.
+    time sample then costs one short polynomial per node.
+
+    Elements where two nodes of a combination come closer than
+    :data:`SEPARATION` / t are re-evaluated stably, on those elements only:
+    by the Taylor series of the whole combination about the mean node when
+    all its nodes lie within :data:`SERIES_RADIUS` / t of it (the usual case:
+    the first samples of a time grid), otherwise term by term by the robust
+    Opitz form.
 
     Parameters
     ----------
@@ -307,28 +312,59 @@ class ExpBasis:
     """
 
     def __init__(self, nodes, t, *, derive=None, t_max=None):
-        self.nodes = dict(nodes)
         self.t = t
         self.t_max = t_max
         self.derive = dict(derive or {})
-        self.symbolic = bk.any_casadi(t, *self.nodes.values())
+        self.symbolic = bk.any_casadi(t, *nodes.values())
         self._phasors = {"0": 1.0}
-        if not self.symbolic:
+        self._inv = {}
+        if self.symbolic:
+            self.nodes = dict(nodes)
+        else:
             self.t = np.asarray(t, dtype=float)
-            self.nodes = {k: np.asarray(v, dtype=complex) for k, v in self.nodes.items()}
+            # 0-d parameters as Python complex: coefficient work is scalar.
+            self.nodes = {k: _scalar_or_array(v) for k, v in nodes.items()}
 
     def phasor(self, key):
         """``e^{z t}`` of a node, computed once."""
         if key not in self._phasors:
             rule = self.derive.get(key)
             if rule is None:
-                value = bk.cexp(self.nodes[key] * self.t)
+                value = bk.cexp(bk.Cplx.lift(self.nodes[key]) * self.t) if self.symbolic else _phasor(self.nodes[key], self.t)
             elif rule[0] == "mul":
                 value = self.phasor(rule[1]) * self.phasor(rule[2])
+            elif not self.symbolic and _is_imaginary_scalar(self.nodes[rule[1]]):
+                value = np.conj(self.phasor(rule[1]))  # |e^{i w t}| = 1
             else:
                 value = 1.0 / self.phasor(rule[1])
             self._phasors[key] = value
         return self._phasors[key]
+
+    def _inverse(self, a, b):
+        """1 / (z_a - z_b), cached."""
+        if (a, b) not in self._inv:
+            with np.errstate(all="ignore"):
+                self._inv[(a, b)] = 1.0 / (self.nodes[a] - self.nodes[b])
+            self._inv[(b, a)] = -self._inv[(a, b)]
+        return self._inv[(a, b)]
+
+    def _residues(self, keys, ms):
+        """As :func:`_residue_coefficients`, with cached inverse differences."""
+        out = []
+        for j, (kj, mj) in enumerate(zip(keys, ms)):
+            coeffs = [1.0] + [0.0] * (mj - 1)
+            for l, (kl, ml) in enumerate(zip(keys, ms)):
+                if l == j:
+                    continue
+                inv = self._inverse(kj, kl)
+                series = []
+                term = _power(inv, ml)
+                for k in range(mj):
+                    series.append(comb(ml + k - 1, k) * term)
+                    term = term * (-inv)
+                coeffs = [sum((coeffs[a] * series[k - a] for a in range(k + 1)), 0.0) for k in range(mj)]
+            out.append([coeffs[mj - 1 - n] * (1.0 / factorial(n)) for n in range(mj)])
+        return out
 
     def combo(self, terms):
         """Evaluate ``sum_i coef_i * DD[nodes_i](e^{z t})``.
@@ -347,44 +383,151 @@ class ExpBasis:
             total = 0.0
             for coef, spec in terms:
                 zs = [self.nodes[k] for k, _ in spec]
-                total = total + coef * dd_exp(list(zip(zs, (m for _, m in spec))), self.t, t_max=self.t_max)
+                total = total + bk.Cplx.lift(coef) * dd_exp(list(zip(zs, (m for _, m in spec))), self.t, t_max=self.t_max)
+            return total
+        if any(bk.is_casadi(c) for c, _ in terms):
+            # Numeric nodes and times, symbolic coefficients: numeric basis
+            # values combined symbolically.
+            total = 0.0
+            for coef, spec in terms:
+                total = total + bk.Cplx.lift(coef) * self.combo([(1.0, spec)])
             return total
         t = self.t
         polys = {}
         pairs = set()
-        for coef, spec in terms:
-            keys = [k for k, _ in spec]
-            ms = [m for _, m in spec]
-            zs = [self.nodes[k] for k in keys]
-            with np.errstate(all="ignore"):
-                res = _residue_coefficients(zs, ms)
-            for key, a in zip(keys, res):
-                acc = polys.setdefault(key, [])
-                for n, c in enumerate(a):
-                    if n < len(acc):
-                        acc[n] = acc[n] + coef * c
-                    else:
-                        acc.append(coef * c)
-            pairs.update((min(a, b), max(a, b)) for i, a in enumerate(keys) for b in keys[i + 1 :])
+        used = set()
         with np.errstate(all="ignore"):
-            total = 0.0
+            for coef, spec in terms:
+                keys = [k for k, _ in spec]
+                used.update(keys)
+                for key, a in zip(keys, self._residues(keys, [m for _, m in spec])):
+                    _accumulate(polys.setdefault(key, []), [coef * c for c in a])
+                pairs.update((min(a, b), max(a, b)) for i, a in enumerate(keys) for b in keys[i + 1 :])
+            shape = np.broadcast_shapes(t.shape, *(np.shape(self.nodes[k]) for k in used))
+            shape = np.broadcast_shapes(shape, *(np.shape(c) for c, _ in terms))
+            total = np.zeros(shape, dtype=complex)
+            total += _poly_in_t(polys.pop("0", [0.0]), t)
             for key, acc in polys.items():
-                poly = _horner(acc, t)
-                total = total + (poly if key == "0" else self.phasor(key) * poly)
-            total = np.asarray(total, dtype=complex)
+                total += self.phasor(key) * _poly_in_t(acc, t)
             flag = ~np.isfinite(total)
             if pairs:
-                min_sep = np.min(np.broadcast_arrays(*(np.abs(self.nodes[a] - self.nodes[b]) for a, b in pairs)), axis=0)
-                flag = flag | (np.abs(t) * min_sep < SEPARATION)
-        shape = np.broadcast_shapes(total.shape, flag.shape)
+                min_sep = _min_abs([self.nodes[a] - self.nodes[b] for a, b in pairs])
+                flag |= self._abs_t() < SEPARATION / min_sep
         if not flag.any():
-            return np.broadcast_to(total, shape)
-        out = np.array(np.broadcast_to(total, shape), dtype=complex)
-        flag = np.broadcast_to(flag, shape).ravel()
-        sub_t = _take(t, shape, flag)
-        fix = np.zeros(sub_t.shape, dtype=complex)
-        for coef, spec in terms:
-            zs = [_take(self.nodes[k], shape, flag) for k, _ in spec]
-            fix = fix + _take(np.asarray(coef, dtype=complex), shape, flag) * _robust(zs, [m for _, m in spec], sub_t)
-        out[flag.reshape(shape)] = fix
+            return total
+        flat = flag.ravel()
+        total[flag] = self._stable(terms, sorted(used), shape, flat)
+        return total
+
+    def _abs_t(self):
+        if "abs_t" not in self._phasors:
+            self._phasors["abs_t"] = np.abs(self.t)
+        return self._phasors["abs_t"]
+
+    def _stable(self, terms, used, shape, flag):
+        """Stable re-evaluation of a combination on the flagged elements."""
+        sub_t = _take(self.t, shape, flag)
+        mu = sum((self.nodes[k] for k in used), 0.0) / len(used)
+        radius = _max_abs([self.nodes[k] - mu for k in used])
+        series = _take(radius, shape, flag) * np.abs(sub_t) <= SERIES_RADIUS
+        result = np.empty(sub_t.shape, dtype=complex)
+        if series.any():
+            # Taylor series of every term about mu, summed per power of t:
+            # DD[Z](t) = e^{mu t} sum_m h_m(Z - mu) t^(m+n-1) / (m+n-1)!.
+            powers = {}
+            for coef, spec in terms:
+                ys = []
+                for k, m in spec:
+                    ys.extend([self.nodes[k] - mu] * m)
+                n = len(ys)
+                for m, h in enumerate(_complete_homogeneous(ys, _SERIES_TERMS)):
+                    powers[m + n - 1] = powers.get(m + n - 1, 0.0) + coef * h * (1.0 / factorial(m + n - 1))
+            top = max(powers)
+            coeffs = [powers.get(k, 0.0) for k in range(top + 1)]
+            sel = np.zeros(flag.shape, dtype=bool)
+            sel[np.flatnonzero(flag)[series]] = True
+            ts = sub_t[series]
+            acc = _take(np.asarray(coeffs[-1], dtype=complex), shape, sel)
+            for c in reversed(coeffs[:-1]):
+                acc = acc * ts + _take(np.asarray(c, dtype=complex), shape, sel)
+            result[series] = acc * np.exp(_take(np.asarray(mu, dtype=complex), shape, sel) * ts)
+        rest = ~series
+        if rest.any():
+            sel = np.zeros(flag.shape, dtype=bool)
+            sel[np.flatnonzero(flag)[rest]] = True
+            ts = sub_t[rest]
+            acc = np.zeros(ts.shape, dtype=complex)
+            for coef, spec in terms:
+                zs = [_take(np.asarray(self.nodes[k], dtype=complex), shape, sel) for k, _ in spec]
+                c = _take(np.asarray(coef, dtype=complex), shape, sel)
+                acc = acc + c * _robust(zs, [m for _, m in spec], ts)
+            result[rest] = acc
+        return result
+
+
+#: Largest (max |z - mean z|) * |t| evaluated by the Taylor series of a combination.
+SERIES_RADIUS = 4.5
+#: Taylor terms of that series: 4.5^52 / 52! ~ 1e-34 of the leading term.
+_SERIES_TERMS = 52
+
+
+def _is_imaginary_scalar(z):
+    return np.ndim(z) == 0 and np.real(z) == 0
+
+
+def _phasor(z, t):
+    """e^{z t} for numpy; cos + i sin when z is a purely imaginary scalar
+    (about half the cost of a complex exp)."""
+    if _is_imaginary_scalar(z):
+        wt = np.imag(z) * t
+        out = np.empty(np.shape(wt), dtype=complex)
+        out.real = np.cos(wt)
+        out.imag = np.sin(wt)
         return out
+    return np.exp(z * t)
+
+
+def _scalar_or_array(v):
+    arr = np.asarray(v, dtype=complex)
+    return np.complex128(arr) if arr.ndim == 0 else arr
+
+
+def _accumulate(acc, values):
+    for n, v in enumerate(values):
+        if n < len(acc):
+            acc[n] = acc[n] + v
+        else:
+            acc.append(v)
+
+
+def _poly_in_t(coeffs, t):
+    """sum_n coeffs[n] t^n with complex coefficients and real t, by two real
+    Horner recurrences (cheaper than complex arithmetic on t-sized arrays)."""
+    re = [np.real(c) for c in coeffs]
+    im = [np.imag(c) for c in coeffs]
+    if len(coeffs) == 1:
+        return coeffs[0]
+    return _horner(re, t) + 1j * _horner(im, t)
+
+
+def _min_abs(values):
+    out = np.abs(values[0])
+    for v in values[1:]:
+        out = np.minimum(out, np.abs(v))
+    return out
+
+
+def _max_abs(values):
+    out = np.abs(values[0])
+    for v in values[1:]:
+        out = np.maximum(out, np.abs(v))
+    return out
+
+
+def _complete_homogeneous(ys, order):
+    """h_0..h_order of the nodes ys (complete homogeneous symmetric polynomials)."""
+    h = [1.0] + [0.0] * order
+    for y in ys:
+        for m in range(1, order + 1):
+            h[m] = h[m] + y * h[m - 1]
+    return h
