@@ -1,0 +1,37 @@
+"""spinaxis: dynamics of spinning (spin-stabilised) spacecraft.
+
+Closed-form small-angle solutions for a charged, nearly axisymmetric gyrostat
+under constant body-fixed torques and forces, checked against a nonlinear
+truth model and a linear state-space model.
+
+Examples
+--------
+>>> import spinaxis
+>>> scenario = spinaxis.default_scenario()
+>>> scenario.body.inertia
+(1000.0, 1000.0, 1600.0)
+"""
+
+from .errors import ModelError, ScenarioError
+from .model import Body, Charge, Loads, Segment, State
+from .scenario import default_scenario, load_scenario
+from .simulate import simulate
+from .trajectory import Trajectory, terminal_metrics
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "__version__",
+    "load_scenario",
+    "default_scenario",
+    "simulate",
+    "Trajectory",
+    "terminal_metrics",
+    "Body",
+    "Loads",
+    "State",
+    "Charge",
+    "Segment",
+    "ScenarioError",
+    "ModelError",
+]

@@ -1,0 +1,153 @@
+"""Run a scenario through one of the three models and return a Trajectory.
+
+This is the user-level entry point over the kernels:
+
+* ``"analytic"`` - the seed paper's closed forms (:mod:`spinaxis.analytic`);
+* ``"numeric"``  - the nonlinear truth model (:mod:`spinaxis.truth`);
+* ``"linear"``   - the LTI state-space model (:mod:`spinaxis.linear`).
+
+The kernel modules are imported lazily, so importing :mod:`spinaxis` stays
+cheap and does not pull in CasADi.
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any
+
+import numpy as np
+
+from .errors import ModelError, ScenarioError, UnstableSpinWarning
+from .scenario import Scenario
+from .trajectory import Trajectory
+
+__all__ = ["MODELS", "MODEL_OPTIONS", "simulate"]
+
+#: Model names accepted by :func:`simulate`.
+MODELS = ("analytic", "numeric", "linear")
+
+#: Keyword options each model accepts (passed through to its kernel).
+MODEL_OPTIONS: dict[str, tuple[str, ...]] = {
+    "analytic": ("second_order",),
+    "numeric": ("rtol", "atol", "method", "kinematics"),
+    "linear": (),
+}
+
+
+def _time_grid(scenario: Scenario, t: Any) -> np.ndarray:
+    """The requested sample times, checked against the scenario's schedule."""
+    if t is None:
+        return scenario.time_grid()
+    grid = np.array(t, dtype=float)
+    if grid.ndim != 1 or grid.shape[0] < 1:
+        raise ScenarioError("t", f"must be a 1-D array of sample times, got shape {grid.shape}")
+    if not np.all(np.isfinite(grid)):
+        raise ScenarioError("t", "must be finite")
+    if grid[0] < 0.0:
+        raise ScenarioError("t", f"must be >= 0, got {grid[0]!r}")
+    if np.any(np.diff(grid) < 0.0):
+        raise ScenarioError("t", "must be non-decreasing")
+    end = scenario.schedule().t_end
+    if grid[-1] > end:
+        raise ScenarioError(
+            "t", f"must not go beyond the end of the loads schedule ({end!r} s), got {grid[-1]!r}"
+        )
+    return grid
+
+
+def simulate(
+    scenario: Scenario,
+    model: str = "analytic",
+    t: Any = None,
+    **options: Any,
+) -> Trajectory:
+    """Propagate a scenario with the chosen model.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Validated scenario (see :func:`spinaxis.load_scenario`).
+    model : {"analytic", "numeric", "linear"}, default "analytic"
+        ``"analytic"``: closed-form small-angle solution (needs ``M3 = 0``).
+        ``"numeric"``: nonlinear equations integrated with ``solve_ivp``.
+        ``"linear"``: the LTI state-space form of the linearised model
+        (needs ``M3 = 0``).
+    t : array_like, shape (N,), optional
+        Sample times in s, non-decreasing, within ``[0, end of schedule]``.
+        Default: ``scenario.time_grid()``.
+    **options
+        Model options: ``second_order`` (bool, analytic: include the
+        second-order axial "cosine loss" term); ``rtol``, ``atol``,
+        ``method``, ``kinematics`` (``"euler"`` or ``"quaternion"``) for
+        numeric.
+
+    Returns
+    -------
+    Trajectory
+        With ``body`` and ``model`` set. For the analytic and linear models
+        ``unstable`` is True when the linearised spin is unstable
+        (``a1 a2 < 0``); an :class:`~spinaxis.errors.UnstableSpinWarning` is
+        emitted too.
+
+    Raises
+    ------
+    ModelError
+        For an unknown model or option, or (from the kernel) an analytic or
+        linear model asked to handle ``M3 != 0``.
+    ScenarioError
+        For an invalid ``t``.
+
+    Examples
+    --------
+    >>> import spinaxis
+    >>> traj = spinaxis.simulate(spinaxis.default_scenario(), model="analytic")  # doctest: +SKIP
+    >>> spinaxis.terminal_metrics(traj)["coning"]  # doctest: +SKIP
+    """
+    if not isinstance(scenario, Scenario):
+        raise ModelError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    if model not in MODELS:
+        raise ModelError(f"model: unknown model {model!r}; choose one of {', '.join(MODELS)}")
+    unknown = sorted(set(options) - set(MODEL_OPTIONS[model]))
+    if unknown:
+        allowed = ", ".join(MODEL_OPTIONS[model]) or "none"
+        raise ModelError(
+            f"model {model!r} does not accept option(s) {', '.join(unknown)} (allowed: {allowed})"
+        )
+
+    grid = _time_grid(scenario, t)
+    state0 = scenario.initial.as_tuple()
+    body5 = scenario.body.as_tuple()
+    schedule = scenario.schedule().kernel()
+    unstable = False
+
+    if model == "analytic":
+        from . import analytic
+
+        with warnings.catch_warnings():
+            # simulate() reports instability itself, once, below.
+            warnings.simplefilter("ignore", UnstableSpinWarning)
+            components = analytic.propagate_schedule(state0, body5, schedule, grid, **options)
+        unstable = bool(analytic.is_unstable(body5, state0[2]))
+        traj = Trajectory.from_states(grid, components, body=scenario.body, model=model)
+    elif model == "numeric":
+        from . import truth
+
+        states = truth.integrate(state0, body5, schedule, grid, **options)
+        traj = Trajectory.from_states(grid, np.asarray(states), body=scenario.body, model=model)
+    else:
+        from . import analytic, linear
+
+        components = linear.propagate_schedule(state0, body5, schedule, grid)
+        unstable = bool(analytic.is_unstable(body5, state0[2]))
+        traj = Trajectory.from_states(grid, components, body=scenario.body, model=model)
+
+    if unstable:
+        traj.unstable = True
+        warnings.warn(
+            UnstableSpinWarning(
+                f"{model} model: the linearised spin is unstable (a1 a2 < 0); the small-angle "
+                "solution grows exponentially and is valid only while the angles stay small"
+            ),
+            stacklevel=2,
+        )
+    return traj
