@@ -1,0 +1,344 @@
+"""Command-line front end: ``spinaxis <command> ...``.
+
+Each command is a :class:`Command` in the :data:`COMMANDS` registry: a name,
+help texts, a function that adds its arguments, and a function that runs
+it and returns the exit status. A later feature adds a command with::
+
+    register(Command(name="optimise", help=..., description=..., epilog=...,
+                     add_arguments=_optimise_arguments, run=_run_optimise))
+
+Commands only parse arguments, call the library and print; the numerics live
+in the library modules. Any :class:`~spinaxis.errors.SpinaxisError` or an
+unreadable/unwritable file ends the program with exit status 2 and a single
+line ``spinaxis: error: <message>`` on stderr, without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import textwrap
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from . import __version__
+from .errors import SpinaxisError
+from .simulate import MODELS
+from .scenario import DEFAULT_SCENARIO_TOML, Scenario, default_scenario, load_scenario, scenario_to_toml
+
+__all__ = ["Command", "COMMANDS", "register", "build_parser", "main"]
+
+EXIT_OK = 0
+EXIT_USAGE = 2
+
+
+@dataclass(frozen=True)
+class Command:
+    """One ``spinaxis`` subcommand.
+
+    Parameters
+    ----------
+    name : str
+        Subcommand name.
+    help : str
+        One line shown in ``spinaxis --help``.
+    description : str
+        Paragraph shown at the top of ``spinaxis <name> --help``.
+    epilog : str
+        Examples and notes shown at the bottom of ``spinaxis <name> --help``.
+    add_arguments : callable
+        ``add_arguments(parser)`` adds the command's arguments.
+    run : callable
+        ``run(args) -> int`` executes the command and returns the exit status.
+    """
+
+    name: str
+    help: str
+    description: str
+    epilog: str
+    add_arguments: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+
+
+#: Registered subcommands, in the order they appear in ``--help``.
+COMMANDS: dict[str, Command] = {}
+
+
+def register(command: Command) -> Command:
+    """Add ``command`` to :data:`COMMANDS` (names must be unique)."""
+    if command.name in COMMANDS:
+        raise ValueError(f"command {command.name!r} is already registered")
+    COMMANDS[command.name] = command
+    return command
+
+
+def _scenario_from(path: str | None) -> Scenario:
+    """The scenario in ``path``, or the embedded default when ``path`` is None."""
+    return default_scenario() if path is None else load_scenario(path)
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not value > 0.0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return value
+
+
+# ---------------------------------------------------------------------------
+# simulate
+# ---------------------------------------------------------------------------
+
+
+def _simulate_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "scenario",
+        nargs="?",
+        metavar="SCENARIO",
+        help="scenario TOML file (default: the embedded default scenario)",
+    )
+    parser.add_argument(
+        "--model",
+        choices=MODELS,
+        default="analytic",
+        help="analytic: closed forms (default); numeric: nonlinear truth model "
+        "(solve_ivp); linear: LTI state-space model",
+    )
+    parser.add_argument(
+        "--out",
+        default="traj.csv",
+        metavar="CSV",
+        help="output trajectory CSV, columns t,p,q,r,psi,phi,theta,vx,vy,vz,x,y,z "
+        "in s, rad/s, rad, m/s, m (default: traj.csv)",
+    )
+    parser.add_argument("--plot", metavar="PNG", help="also write a coning figure (psi, phi trace)")
+    parser.add_argument(
+        "--second-order",
+        action="store_true",
+        help="analytic only: include the second-order axial (cosine loss) term",
+    )
+    parser.add_argument(
+        "--rtol", type=_positive_float, help="numeric only: relative tolerance (default 1e-10)"
+    )
+    parser.add_argument(
+        "--atol", type=_positive_float, help="numeric only: absolute tolerance (default 1e-12)"
+    )
+    parser.add_argument(
+        "--kinematics",
+        choices=("euler", "quaternion"),
+        help="numeric only: attitude kinematics (default euler; quaternion for large angles)",
+    )
+
+
+def _run_simulate(args: argparse.Namespace) -> int:
+    from .simulate import simulate
+    from .trajectory import terminal_metrics
+
+    scenario = _scenario_from(args.scenario)
+    options: dict[str, object] = {}
+    if args.second_order:
+        options["second_order"] = True
+    for name in ("rtol", "atol", "kinematics"):
+        if getattr(args, name) is not None:
+            options[name] = getattr(args, name)
+    traj = simulate(scenario, model=args.model, **options)
+    traj.to_csv(args.out)
+    print(f"wrote {args.out} ({len(traj)} samples, {args.model} model)")
+    if args.plot:
+        from . import plots
+
+        written = plots.coning_figure([traj], [args.model], args.plot)
+        print(f"wrote {written}")
+    metrics = terminal_metrics(traj, scenario.body)
+    print(
+        "terminal: "
+        f"coning {metrics['coning']:.4e} rad/s, nutation {metrics['nutation']:.4e} rad, "
+        f"pointing {metrics['pointing']:.4e} rad, drift {metrics['drift']:.4e} m/s, "
+        f"vpe {metrics['vpe']:.4e} rad"
+    )
+    if traj.unstable:
+        print("note: the linearised spin is unstable (a1 a2 < 0)")
+    return EXIT_OK
+
+
+register(
+    Command(
+        name="simulate",
+        help="propagate a scenario and write the trajectory as CSV",
+        description=(
+            "Propagate a scenario (SI units, radians) with one of three models of the "
+            "same motion and write the trajectory on the scenario's time grid "
+            "(linspace(0, time.duration, time.steps)). The analytic and linear models "
+            "need an axial torque M3 = 0."
+        ),
+        epilog=(
+            "examples:\n"
+            "  spinaxis simulate --out traj.csv\n"
+            "  spinaxis simulate burn.toml --model numeric --rtol 1e-11 --out truth.csv\n"
+            "  spinaxis simulate burn.toml --model analytic --plot coning.png\n"
+        ),
+        add_arguments=_simulate_arguments,
+        run=_run_simulate,
+    )
+)
+
+# ---------------------------------------------------------------------------
+# scenario
+# ---------------------------------------------------------------------------
+
+
+def _scenario_arguments(parser: argparse.ArgumentParser) -> None:
+    group = parser.add_mutually_exclusive_group(required=True)
+    group.add_argument(
+        "file",
+        nargs="?",
+        metavar="SCENARIO",
+        help="validate this scenario file and print it with all defaults filled in",
+    )
+    group.add_argument(
+        "--default",
+        action="store_true",
+        help="print the embedded default scenario file",
+    )
+
+
+def _run_scenario(args: argparse.Namespace) -> int:
+    if args.default:
+        sys.stdout.write(DEFAULT_SCENARIO_TOML)
+    else:
+        sys.stdout.write(scenario_to_toml(load_scenario(args.file)))
+    return EXIT_OK
+
+
+register(
+    Command(
+        name="scenario",
+        help="print the default scenario file, or validate one",
+        description=(
+            "Scenario files are TOML in SI units and radians. Every section except "
+            "[body] is optional; omitted values take the defaults printed by "
+            "--default. Validation errors name the field, e.g. body.inertia."
+        ),
+        epilog=(
+            "examples:\n"
+            "  spinaxis scenario --default > burn.toml\n"
+            "  spinaxis scenario burn.toml      # check it, print with defaults filled in\n"
+        ),
+        add_arguments=_scenario_arguments,
+        run=_run_scenario,
+    )
+)
+
+# ---------------------------------------------------------------------------
+# demo
+# ---------------------------------------------------------------------------
+
+
+def _demo_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--out",
+        default="demo_output",
+        metavar="DIR",
+        help="output folder, created if needed (default: demo_output)",
+    )
+
+
+def _run_demo(args: argparse.Namespace) -> int:
+    from .demo import format_summary, run_demo
+
+    summary = run_demo(args.out)
+    print(format_summary(summary))
+    return EXIT_OK
+
+
+register(
+    Command(
+        name="demo",
+        help="closed form vs truth model on the default scenario, with figures",
+        description=(
+            "Run the embedded default scenario (a spin-stabilised solid-motor burn) with "
+            "the analytic closed forms and the numerical truth model, and write "
+            "traj_analytic.csv, traj_numeric.csv, summary.json (terminal metrics, max "
+            "abs error per variable, wall times) and PNG figures into DIR."
+        ),
+        epilog="example:\n  spinaxis demo --out demo_output\n",
+        add_arguments=_demo_arguments,
+        run=_run_demo,
+    )
+)
+
+# ---------------------------------------------------------------------------
+# main
+# ---------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The top-level parser with one subparser per registered command."""
+    parser = argparse.ArgumentParser(
+        prog="spinaxis",
+        description=(
+            "Dynamics of spinning spacecraft: closed-form small-angle solutions for a "
+            "charged, nearly axisymmetric gyrostat under constant body-fixed torques and "
+            "forces, with a numerical truth model and a linear state-space model. "
+            "Units: SI, angles in radians."
+        ),
+        epilog="Run 'spinaxis <command> --help' for a command's options and examples.",
+    )
+    parser.add_argument("--version", action="version", version=f"spinaxis {__version__}")
+    subparsers = parser.add_subparsers(dest="command", metavar="<command>", required=True)
+    for command in COMMANDS.values():
+        sub = subparsers.add_parser(
+            command.name,
+            help=command.help,
+            description=textwrap.fill(command.description, width=79),
+            epilog=command.epilog,
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+        command.add_arguments(sub)
+        sub.set_defaults(_run=command.run)
+    return parser
+
+
+def _error(message: str) -> int:
+    one_line = " ".join(str(message).split())
+    print(f"spinaxis: error: {one_line}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:  # noqa: ANN001
+    one_line = " ".join(str(message).split())
+    print(f"spinaxis: warning: {one_line}", file=sys.stderr)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Arguments without the program name (default: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0 on success, 2 on bad input (one ``spinaxis: error:`` line on stderr).
+    """
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    with warnings.catch_warnings():
+        warnings.showwarning = _show_warning
+        try:
+            return int(args._run(args))
+        except SpinaxisError as exc:
+            return _error(str(exc))
+        except OSError as exc:
+            if exc.filename is not None:
+                return _error(f"{exc.filename}: {exc.strerror or exc}")
+            return _error(str(exc))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

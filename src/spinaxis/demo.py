@@ -1,0 +1,155 @@
+"""The demo job: closed form against the truth model on one scenario.
+
+:func:`run_demo` does the work and writes its files; :func:`format_summary`
+turns the returned summary into the short table the CLI prints. Plotting is
+delegated to :mod:`spinaxis.plots` (imported lazily, it pulls in matplotlib).
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+from . import __version__
+from .scenario import Scenario, default_scenario
+from .simulate import simulate
+from .trajectory import METRIC_NAMES, Trajectory, max_abs_difference, terminal_metrics
+
+__all__ = ["DEMO_MODELS", "run_demo", "format_summary"]
+
+#: Models compared by the demo, in order: the first is checked against the second.
+DEMO_MODELS = ("analytic", "numeric")
+
+_KERNEL_MODULES = {"analytic": "spinaxis.analytic", "numeric": "spinaxis.truth"}
+
+
+def _json_safe(value: Any) -> Any:
+    """Replace non-finite floats (invalid JSON) by ``None``, recursively."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    return value
+
+
+def _timed_simulation(scenario: Scenario, model: str) -> tuple[Trajectory, float]:
+    # Import the kernel first so the wall time measures the propagation only.
+    importlib.import_module(_KERNEL_MODULES[model])
+    start = time.perf_counter()
+    traj = simulate(scenario, model=model)
+    return traj, time.perf_counter() - start
+
+
+def run_demo(
+    out_dir: str | os.PathLike[str] = "demo_output",
+    scenario: Scenario | None = None,
+) -> dict[str, Any]:
+    """Simulate a scenario with the closed form and the truth model, write results.
+
+    Files written into ``out_dir`` (created if needed):
+    ``traj_analytic.csv``, ``traj_numeric.csv``, ``summary.json``,
+    ``comparison.png``, ``coning.png`` and ``sweep.png``.
+
+    Parameters
+    ----------
+    out_dir : str or path-like, default "demo_output"
+        Output folder.
+    scenario : Scenario, optional
+        Default: :func:`~spinaxis.default_scenario`.
+
+    Returns
+    -------
+    dict
+        The content of ``summary.json``: per model the wall time (s),
+        terminal metrics (rad/s, rad, m/s) and instability flag; the maximum
+        absolute error of each variable, analytic minus numeric (SI units);
+        and the paths written.
+    """
+    if scenario is None:
+        scenario = default_scenario()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+
+    trajectories: dict[str, Trajectory] = {}
+    models: dict[str, Any] = {}
+    for model in DEMO_MODELS:
+        traj, wall_time = _timed_simulation(scenario, model)
+        csv_path = out / f"traj_{model}.csv"
+        traj.to_csv(csv_path)
+        trajectories[model] = traj
+        models[model] = {
+            "wall_time_s": wall_time,
+            "terminal_metrics": terminal_metrics(traj, scenario.body),
+            "unstable": traj.unstable,
+            "csv": str(csv_path),
+        }
+
+    reference, candidate = trajectories[DEMO_MODELS[1]], trajectories[DEMO_MODELS[0]]
+    errors = max_abs_difference(candidate, reference)
+
+    from . import plots
+
+    figures = {
+        "comparison": str(
+            plots.comparison_figure(candidate, reference, out / "comparison.png")
+        ),
+        "coning": str(
+            plots.coning_figure(
+                [candidate, reference], list(DEMO_MODELS), out / "coning.png"
+            )
+        ),
+        "sweep": str(plots.sweep_figure(scenario, out / "sweep.png")),
+    }
+
+    summary = {
+        "spinaxis_version": __version__,
+        "samples": len(reference),
+        "duration_s": scenario.duration,
+        "models": models,
+        "max_abs_error": {"between": list(DEMO_MODELS), "per_variable": errors},
+        "figures": figures,
+    }
+    summary = _json_safe(summary)
+    summary_path = out / "summary.json"
+    summary["summary"] = str(summary_path)
+    summary_path.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    return summary
+
+
+def _fmt(value: Any) -> str:
+    return "n/a" if value is None else f"{value:.3e}"
+
+
+def format_summary(summary: dict[str, Any]) -> str:
+    """Short human-readable table of a :func:`run_demo` summary."""
+    header = f"{'model':<10} {'wall time':>10}" + "".join(f" {m:>10}" for m in METRIC_NAMES)
+    lines = [header, "-" * len(header)]
+    for model, info in summary["models"].items():
+        metrics = info["terminal_metrics"]
+        flag = "  (unstable spin)" if info["unstable"] else ""
+        lines.append(
+            f"{model:<10} {info['wall_time_s'] * 1e3:>8.1f}ms"
+            + "".join(f" {_fmt(metrics[m]):>10}" for m in METRIC_NAMES)
+            + flag
+        )
+    lines.append("units: coning rad/s, nutation/pointing/vpe rad, drift m/s")
+    between = summary["max_abs_error"]["between"]
+    lines.append(f"max |{between[0]} - {between[1]}| per variable (SI units):")
+    errors = summary["max_abs_error"]["per_variable"]
+    names = list(errors)
+    for start in range(0, len(names), 6):
+        chunk = names[start:start + 6]
+        lines.append("  " + "  ".join(f"{n}={_fmt(errors[n])}" for n in chunk))
+    lines.append("wrote: " + ", ".join(
+        [info["csv"] for info in summary["models"].values()]
+        + list(summary["figures"].values())
+        + [summary["summary"]]
+    ))
+    return "\n".join(lines)
