@@ -1,0 +1,36 @@
+# Two user commands: `make demo` and `make test`. Both create .venv and
+# install spinaxis (editable, with its test extras) when that is missing or
+# pyproject.toml has changed since.
+
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/spinaxis-install.stamp
+
+.PHONY: demo test bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -e '.[test]'
+	touch $@
+
+demo: $(STAMP)
+	$(BIN)/spinaxis demo --out demo_output
+
+# pytest's own exit status decides: failures (1) and "no tests collected" (5)
+# are both errors.
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+bench: $(STAMP)
+	@set -e; found=0; \
+	for script in benchmarks/bench_*.py; do \
+		[ -e "$$script" ] || continue; \
+		found=1; \
+		echo "== $$script"; \
+		$(BIN)/python "$$script"; \
+	done; \
+	if [ $$found -eq 0 ]; then echo "make bench: no benchmarks/bench_*.py found" >&2; exit 1; fi
+
+clean:
+	rm -rf build dist demo_output .pytest_cache .hypothesis src/*.egg-info
