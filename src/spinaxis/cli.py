@@ -27,7 +27,7 @@ from .errors import SpinaxisError
 from .simulate import MODELS
 from .scenario import DEFAULT_SCENARIO_TOML, Scenario, default_scenario, load_scenario, scenario_to_toml
 
-__all__ = ["Command", "COMMANDS", "register", "build_parser", "main"]
+__all__ = ["Command", "COMMANDS", "PLUGIN_GROUP", "register", "load_plugins", "build_parser", "main"]
 
 EXIT_OK = 0
 EXIT_USAGE = 2
@@ -71,6 +71,34 @@ def register(command: Command) -> Command:
         raise ValueError(f"command {command.name!r} is already registered")
     COMMANDS[command.name] = command
     return command
+
+
+#: Entry-point group through which subpackages (``spinaxis.controllers``,
+#: ``spinaxis.estimators``) add commands, so the core never imports them.
+#: Each entry point names a :class:`Command` or a sequence of them.
+PLUGIN_GROUP = "spinaxis.commands"
+
+
+def load_plugins() -> None:
+    """Register the commands declared under :data:`PLUGIN_GROUP`.
+
+    Raises
+    ------
+    SpinaxisError
+        If a declared plugin cannot be imported (a broken installation).
+    """
+    from importlib.metadata import entry_points
+
+    for ep in sorted(entry_points(group=PLUGIN_GROUP), key=lambda e: e.name):
+        if ep.name in COMMANDS:
+            continue
+        try:
+            loaded = ep.load()
+        except ImportError as exc:  # a broken install, reported in one line
+            raise SpinaxisError(f"command {ep.name!r} could not be loaded ({exc}); reinstall spinaxis") from exc
+        for command in loaded if isinstance(loaded, (list, tuple)) else [loaded]:
+            if command.name not in COMMANDS:
+                register(command)
 
 
 def _scenario_from(path: str | None) -> Scenario:
@@ -326,6 +354,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     int
         0 on success, 2 on bad input (one ``spinaxis: error:`` line on stderr).
     """
+    try:
+        load_plugins()
+    except SpinaxisError as exc:
+        return _error(str(exc))
     parser = build_parser()
     args = parser.parse_args(argv)
     with warnings.catch_warnings():

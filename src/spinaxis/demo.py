@@ -108,6 +108,10 @@ def run_demo(
         "sweep": str(plots.sweep_figure(scenario, out / "sweep.png")),
     }
 
+    steps = {}
+    for name, step in demo_steps():
+        steps[name] = step(out, scenario)
+
     summary = {
         "spinaxis_version": __version__,
         "samples": len(reference),
@@ -115,12 +119,26 @@ def run_demo(
         "models": models,
         "max_abs_error": {"between": list(DEMO_MODELS), "per_variable": errors},
         "figures": figures,
+        "steps": steps,
     }
     summary = _json_safe(summary)
     summary_path = out / "summary.json"
     summary["summary"] = str(summary_path)
     summary_path.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n", encoding="utf-8")
     return summary
+
+
+#: Entry-point group of further demo steps (the optimiser, the closed loop):
+#: each is ``step(out_dir: Path, scenario) -> dict`` whose dict may hold a
+#: ``"report"`` string that :func:`format_summary` prints.
+DEMO_GROUP = "spinaxis.demo_steps"
+
+
+def demo_steps() -> list[tuple[str, Any]]:
+    """The demo steps installed under :data:`DEMO_GROUP`, sorted by name."""
+    from importlib.metadata import entry_points
+
+    return [(ep.name, ep.load()) for ep in sorted(entry_points(group=DEMO_GROUP), key=lambda e: e.name)]
 
 
 def _fmt(value: Any) -> str:
@@ -147,6 +165,11 @@ def format_summary(summary: dict[str, Any]) -> str:
     for start in range(0, len(names), 6):
         chunk = names[start:start + 6]
         lines.append("  " + "  ".join(f"{n}={_fmt(errors[n])}" for n in chunk))
+    for name, step in summary.get("steps", {}).items():
+        if isinstance(step, dict) and step.get("report"):
+            lines.append("")
+            lines.append(f"[{name}]")
+            lines.append(step["report"])
     lines.append("wrote: " + ", ".join(
         [info["csv"] for info in summary["models"].values()]
         + list(summary["figures"].values())
