@@ -346,24 +346,47 @@ class ExpBasis:
             with np.errstate(all="ignore"):
                 self._inv[(a, b)] = 1.0 / (self.nodes[a] - self.nodes[b])
             self._inv[(b, a)] = -self._inv[(a, b)]
+            self._inv[(a, b, 1)] = self._inv[(a, b)]
+            self._inv[(b, a, 1)] = self._inv[(b, a)]
         return self._inv[(a, b)]
 
+    def _inverse_power(self, a, b, m):
+        """(z_a - z_b)^-m, cached."""
+        key = (a, b, m)
+        if key not in self._inv:
+            self._inv[key] = self._inverse(a, b) if m == 1 else self._inverse_power(a, b, m - 1) * self._inverse(a, b)
+        return self._inv[key]
+
     def _residues(self, keys, ms):
-        """As :func:`_residue_coefficients`, with cached inverse differences."""
+        """As :func:`_residue_coefficients`, with cached inverse differences
+        and per-node results (the terms of the closed forms share most of
+        their nodes)."""
         out = []
         for j, (kj, mj) in enumerate(zip(keys, ms)):
-            coeffs = [1.0] + [0.0] * (mj - 1)
-            for l, (kl, ml) in enumerate(zip(keys, ms)):
-                if l == j:
-                    continue
-                inv = self._inverse(kj, kl)
-                series = []
-                term = _power(inv, ml)
-                for k in range(mj):
-                    series.append(comb(ml + k - 1, k) * term)
-                    term = term * (-inv)
-                coeffs = [sum((coeffs[a] * series[k - a] for a in range(k + 1)), 0.0) for k in range(mj)]
-            out.append([coeffs[mj - 1 - n] * (1.0 / factorial(n)) for n in range(mj)])
+            others = tuple(sorted((kl, ml) for l, (kl, ml) in enumerate(zip(keys, ms)) if l != j))
+            memo = ("residue", kj, mj, others)
+            if memo not in self._inv:
+                if mj == 1:
+                    c = 1.0
+                    for kl, ml in others:
+                        c = c * self._inverse_power(kj, kl, ml)
+                    self._inv[memo] = [c]
+                else:
+                    # prod_l (d_l + eps)^-m_l = prod_l d_l^-m_l * sum_k (-eps)^k h_k(1/d),
+                    # h_k the complete homogeneous polynomials of the inverses
+                    # (each repeated m_l times).
+                    lead = 1.0
+                    h = [1.0] + [0.0] * (mj - 1)
+                    for kl, ml in others:
+                        lead = lead * self._inverse_power(kj, kl, ml)
+                        inv = self._inverse(kj, kl)
+                        for _ in range(ml):
+                            for k in range(1, mj):
+                                h[k] = h[k] + inv * h[k - 1]
+                    self._inv[memo] = [
+                        lead * h[mj - 1 - n] * ((-1.0) ** (mj - 1 - n) / factorial(n)) for n in range(mj)
+                    ]
+            out.append(self._inv[memo])
         return out
 
     def combo(self, terms):
@@ -401,7 +424,7 @@ class ExpBasis:
                 keys = [k for k, _ in spec]
                 used.update(keys)
                 for key, a in zip(keys, self._residues(keys, [m for _, m in spec])):
-                    _accumulate(polys.setdefault(key, []), [coef * c for c in a])
+                    _accumulate(polys.setdefault(key, []), a if _is_one(coef) else [coef * c for c in a])
                 pairs.update((min(a, b), max(a, b)) for i, a in enumerate(keys) for b in keys[i + 1 :])
             shape = np.broadcast_shapes(t.shape, *(np.shape(self.nodes[k]) for k in used))
             shape = np.broadcast_shapes(shape, *(np.shape(c) for c, _ in terms))
@@ -411,13 +434,19 @@ class ExpBasis:
                 total += self.phasor(key) * _poly_in_t(acc, t)
             flag = ~np.isfinite(total)
             if pairs:
-                min_sep = _min_abs([self.nodes[a] - self.nodes[b] for a, b in pairs])
-                flag |= self._abs_t() < SEPARATION / min_sep
+                flag |= self._abs_t() < SEPARATION / self._min_separation(frozenset(pairs))
         if not flag.any():
             return total
         flat = flag.ravel()
         total[flag] = self._stable(terms, sorted(used), shape, flat)
         return total
+
+    def _min_separation(self, pairs):
+        """min |z_a - z_b| over node pairs, cached."""
+        memo = ("separation", pairs)
+        if memo not in self._inv:
+            self._inv[memo] = _min_abs([self.nodes[a] - self.nodes[b] for a, b in sorted(pairs)])
+        return self._inv[memo]
 
     def _abs_t(self):
         if "abs_t" not in self._phasors:
@@ -469,6 +498,10 @@ class ExpBasis:
 SERIES_RADIUS = 4.5
 #: Taylor terms of that series: 4.5^52 / 52! ~ 1e-34 of the leading term.
 _SERIES_TERMS = 52
+
+
+def _is_one(x):
+    return isinstance(x, float) and x == 1.0
 
 
 def _is_imaginary_scalar(z):
