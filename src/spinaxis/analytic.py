@@ -125,7 +125,20 @@ def is_unstable(body, r0):
 
 
 def growth_rate(body, r0):
-    """Exponential growth rate ``sqrt(max(-a1 a2, 0))`` of an unstable spin, 1/s."""
+    """Exponential growth rate of an unstable spin.
+
+    Parameters
+    ----------
+    body : tuple
+        ``(D1, D2, D3, lam, mass)``, see :func:`nutation_frequency`.
+    r0 : float or ndarray
+        Spin rate, rad/s.
+
+    Returns
+    -------
+    float or ndarray
+        ``sqrt(max(-a1 a2, 0))``, 1/s: zero for a stable spin.
+    """
     _, _, kappa = _coefficients(body, r0)
     return np.sqrt(np.maximum(-np.asarray(kappa, dtype=float), 0.0))
 

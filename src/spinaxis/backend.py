@@ -49,15 +49,36 @@ __all__ = [
 
 
 def is_casadi(x) -> bool:
-    """Return True if ``x`` is a CasADi object (``SX``, ``MX``, ``DM``) or a
-    :class:`Cplx` holding one."""
+    """Whether ``x`` is a CasADi value.
+
+    Parameters
+    ----------
+    x : object
+        Any value.
+
+    Returns
+    -------
+    bool
+        True for CasADi ``SX``, ``MX``, ``DM`` or a :class:`Cplx` holding one.
+    """
     if isinstance(x, Cplx):
         return is_casadi(x.re) or is_casadi(x.im)
     return type(x).__module__.split(".")[0] == "casadi"
 
 
 def any_casadi(*args) -> bool:
-    """Return True if any argument is a CasADi value (see :func:`is_casadi`)."""
+    """Whether any argument is a CasADi value.
+
+    Parameters
+    ----------
+    *args : object
+        Values to inspect.
+
+    Returns
+    -------
+    bool
+        True if :func:`is_casadi` holds for at least one of them.
+    """
     return any(is_casadi(a) for a in args)
 
 
@@ -140,14 +161,35 @@ class Cplx:
 
 
 def cplx(re, im):
-    """Build the complex number ``re + i im`` in the right representation."""
+    """Complex number ``re + i im`` in the representation of its parts.
+
+    Parameters
+    ----------
+    re, im : float, ndarray or CasADi value
+        Real and imaginary parts.
+
+    Returns
+    -------
+    complex ndarray or Cplx
+        Native complex for numpy parts, a :class:`Cplx` pair otherwise.
+    """
     if any_casadi(re, im):
         return Cplx(re, im)
     return np.asarray(re) + 1j * np.asarray(im)
 
 
 def real(z):
-    """Real part."""
+    """Real part.
+
+    Parameters
+    ----------
+    z : complex ndarray, Cplx, or real value
+        Complex (or real) number.
+
+    Returns
+    -------
+    ndarray or CasADi value
+    """
     if isinstance(z, Cplx):
         return z.re
     if is_casadi(z):
@@ -156,7 +198,17 @@ def real(z):
 
 
 def imag(z):
-    """Imaginary part."""
+    """Imaginary part.
+
+    Parameters
+    ----------
+    z : complex ndarray, Cplx, or real value
+        Complex (or real) number.
+
+    Returns
+    -------
+    ndarray or CasADi value
+    """
     if isinstance(z, Cplx):
         return z.im
     if is_casadi(z):
@@ -165,7 +217,17 @@ def imag(z):
 
 
 def conj(z):
-    """Complex conjugate."""
+    """Complex conjugate.
+
+    Parameters
+    ----------
+    z : complex ndarray, Cplx, or real value
+        Complex (or real) number.
+
+    Returns
+    -------
+    complex ndarray or Cplx
+    """
     if isinstance(z, Cplx):
         return z.conj()
     if is_casadi(z):
@@ -174,7 +236,17 @@ def conj(z):
 
 
 def cexp(z):
-    """Complex exponential ``e^z``."""
+    """Complex exponential ``e^z``.
+
+    Parameters
+    ----------
+    z : complex ndarray, Cplx, or real value
+        Exponent.
+
+    Returns
+    -------
+    complex ndarray or Cplx
+    """
     if isinstance(z, Cplx) or is_casadi(z):
         c = Cplx.lift(z)
         ca = _casadi()
@@ -184,7 +256,18 @@ def cexp(z):
 
 
 def cabs(z):
-    """Modulus ``|z|`` (real)."""
+    """Modulus ``|z|``.
+
+    Parameters
+    ----------
+    z : complex ndarray, Cplx, or real value
+        Complex (or real) number.
+
+    Returns
+    -------
+    ndarray or CasADi value
+        Real, non-negative.
+    """
     if isinstance(z, Cplx) or is_casadi(z):
         c = Cplx.lift(z)
         return _casadi().sqrt(c.re * c.re + c.im * c.im)
@@ -194,8 +277,16 @@ def cabs(z):
 def csqrt_of_real(x):
     """Principal square root of a real number, as a complex number.
 
-    ``sqrt(x)`` for ``x >= 0`` and ``i sqrt(-x)`` for ``x < 0``.  Written
-    without branching so it also works on CasADi symbols.
+    Parameters
+    ----------
+    x : float, ndarray or CasADi value
+        Real radicand.
+
+    Returns
+    -------
+    complex ndarray or Cplx
+        ``sqrt(x)`` for ``x >= 0`` and ``i sqrt(-x)`` for ``x < 0``, written
+        without branching so it also works on CasADi symbols.
     """
     if is_casadi(x):
         ca = _casadi()
@@ -207,7 +298,17 @@ def csqrt_of_real(x):
 def where(cond, a, b):
     """Element-wise ``a if cond else b``; complex values allowed.
 
-    CasADi evaluates both branches (``if_else``), so both must be finite.
+    Parameters
+    ----------
+    cond : bool ndarray or CasADi value
+        Selector.
+    a, b : ndarray, Cplx or CasADi value
+        Values where ``cond`` holds and where it does not.  CasADi evaluates
+        both branches (``if_else``), so both must be finite.
+
+    Returns
+    -------
+    ndarray, Cplx or CasADi value
     """
     if any_casadi(cond, a, b):
         ca = _casadi()
@@ -223,9 +324,22 @@ def _is_np_complex(x) -> bool:
 
 
 def safe_denominator(d, small):
-    """Replace ``d`` by 1 where ``|d| <= small`` so that a branch that
-    ``where`` discards stays finite (CasADi evaluates it, and so do its
-    derivatives).  ``d`` may be complex."""
+    """Replace a vanishing denominator by 1.
+
+    Parameters
+    ----------
+    d : ndarray, Cplx or CasADi value
+        Denominator, possibly complex.
+    small : float
+        Threshold on ``|d|``.
+
+    Returns
+    -------
+    same type as ``d``
+        ``d``, with 1 where ``|d| <= small``, so that a branch that
+        :func:`where` discards stays finite (CasADi evaluates it, and so do
+        its derivatives).
+    """
     return where(cabs(d) <= small, 1.0 + 0.0 * d, d)
 
 
@@ -236,7 +350,11 @@ def _unary(np_fun, ca_name):
         return np_fun(x)
 
     fun.__name__ = ca_name
-    fun.__doc__ = f"Element-wise ``{ca_name}`` on numpy or CasADi values."
+    fun.__doc__ = (
+        f"Element-wise ``{ca_name}`` on numpy or CasADi values.\n\n"
+        "Parameters\n----------\nx : ndarray or CasADi value\n    Operand.\n\n"
+        "Returns\n-------\nndarray or CasADi value\n"
+    )
     return fun
 
 
@@ -247,30 +365,74 @@ sqrt = _unary(np.sqrt, "sqrt")
 
 
 def atan2(y, x):
-    """Element-wise ``atan2(y, x)`` on numpy or CasADi values."""
+    """Element-wise ``atan2(y, x)`` on numpy or CasADi values.
+
+    Parameters
+    ----------
+    y, x : ndarray or CasADi value
+        Ordinate and abscissa.
+
+    Returns
+    -------
+    ndarray or CasADi value
+        Angle, rad.
+    """
     if any_casadi(y, x):
         return _casadi().atan2(y, x)
     return np.arctan2(y, x)
 
 
 def fmax(a, b):
-    """Element-wise maximum on numpy or CasADi values."""
+    """Element-wise maximum on numpy or CasADi values.
+
+    Parameters
+    ----------
+    a, b : ndarray or CasADi value
+        Operands.
+
+    Returns
+    -------
+    ndarray or CasADi value
+    """
     if any_casadi(a, b):
         return _casadi().fmax(a, b)
     return np.maximum(a, b)
 
 
 def constant_like(value, ref):
-    """``value`` broadcast to the shape of ``ref`` for numpy; unchanged for
-    CasADi (where a numeric constant must stay numeric, e.g. the spin rate
-    that sets the closed form's nodes)."""
+    """A value that is constant in time, shaped like ``ref``.
+
+    Parameters
+    ----------
+    value : float, ndarray or CasADi value
+        The constant.
+    ref : ndarray or CasADi value
+        The array whose shape to take (e.g. the time samples).
+
+    Returns
+    -------
+    ndarray or the input
+        ``value`` broadcast to ``ref``'s shape for numpy; unchanged for CasADi
+        (a numeric constant such as the spin rate, which sets the closed
+        form's nodes, must stay numeric).
+    """
     if any_casadi(value, ref):
         return value
     return value + np.zeros_like(np.asarray(ref, dtype=float))
 
 
 def fabs(x):
-    """Element-wise absolute value of a real numpy or CasADi value."""
+    """Element-wise absolute value of a real numpy or CasADi value.
+
+    Parameters
+    ----------
+    x : ndarray or CasADi value
+        Real operand.
+
+    Returns
+    -------
+    ndarray or CasADi value
+    """
     if is_casadi(x):
         return _casadi().fabs(x)
     return np.abs(x)

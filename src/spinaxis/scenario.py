@@ -659,8 +659,16 @@ def default_scenario() -> Scenario:
 def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     """Scenario as nested plain values in the TOML file layout.
 
-    The core sections come from the scenario's attributes; any other section
-    is copied from ``scenario.raw``.
+    Parameters
+    ----------
+    scenario : Scenario
+        A validated scenario.
+
+    Returns
+    -------
+    dict
+        The core sections come from the scenario's attributes; any other
+        section is copied from ``scenario.raw``.
     """
     body = scenario.body
     charge = body.charge if body.charge is not None else Charge()

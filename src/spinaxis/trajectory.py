@@ -387,7 +387,18 @@ def _terminal(traj: Trajectory, body: Body | Sequence[Any] | None) -> dict[str, 
 
 
 def coning(traj: Trajectory) -> float:
-    """Terminal coning rate ``sqrt(p^2 + q^2)`` at the last sample, in rad/s."""
+    """Terminal coning rate ``sqrt(p^2 + q^2)`` at the last sample, in rad/s.
+
+    Parameters
+    ----------
+    traj : Trajectory
+        The trajectory; its first and last samples are used.
+
+    Returns
+    -------
+    float
+        Coning rate, rad/s.
+    """
     return float(_terminal(traj, None)["coning"])
 
 
@@ -412,17 +423,50 @@ def nutation(traj: Trajectory, body: Body | Sequence[Any] | None = None) -> floa
 
 
 def pointing(traj: Trajectory) -> float:
-    """Terminal angle of body z from inertial z at the last sample, in rad."""
+    """Terminal angle of body z from inertial z at the last sample, in rad.
+
+    Parameters
+    ----------
+    traj : Trajectory
+        The trajectory; its first and last samples are used.
+
+    Returns
+    -------
+    float
+        Angle of body z from inertial z, rad.
+    """
     return float(_terminal(traj, None)["pointing"])
 
 
 def drift(traj: Trajectory) -> float:
-    """Transverse velocity change ``|(v1, v2)(T) - (v1, v2)(0)|``, in m/s."""
+    """Transverse velocity change ``|(v1, v2)(T) - (v1, v2)(0)|``, in m/s.
+
+    Parameters
+    ----------
+    traj : Trajectory
+        The trajectory; its first and last samples are used.
+
+    Returns
+    -------
+    float
+        Transverse velocity change, m/s.
+    """
     return float(_terminal(traj, None)["drift"])
 
 
 def vpe(traj: Trajectory) -> float:
-    """Velocity pointing error ``atan2(drift, v3(T) - v3(0))``, in rad."""
+    """Velocity pointing error ``atan2(drift, v3(T) - v3(0))``, in rad.
+
+    Parameters
+    ----------
+    traj : Trajectory
+        The trajectory; its first and last samples are used.
+
+    Returns
+    -------
+    float
+        Velocity pointing error, rad.
+    """
     return float(_terminal(traj, None)["vpe"])
 
 
