@@ -54,6 +54,7 @@ unstable spin ``kappa < 0`` (Omega imaginary: flagged by
 
 from __future__ import annotations
 
+import os
 import warnings
 
 import numpy as np
@@ -302,6 +303,8 @@ def propagate(state, body, load, t, *, second_order=False, t_max=None):
 #: Elements per block when a large numpy evaluation is split (keeps the
 #: temporaries in cache; about 3x faster at 1e6 points than one block).
 _CHUNK = 1 << 15
+#: Threads over which the blocks are spread (numpy releases the GIL).
+_THREADS = max(1, min(4, os.cpu_count() or 1))
 
 
 def _chunked(state, body, load, t, second_order):
@@ -318,11 +321,24 @@ def _chunked(state, body, load, t, second_order):
     args = [a.reshape((1,) * (nd - a.ndim) + a.shape) for a in args]
     step = max(1, _CHUNK * shape[0] // size)
     out = [np.empty(shape) for _ in range(12)]
-    for lo in range(0, shape[0], step):
+
+    def block(lo):
         part = [a[lo : lo + step] if a.shape[0] > 1 else a for a in args]
         vals = propagate(tuple(part[:12]), tuple(part[12:17]), tuple(part[17:23]), part[23], second_order=second_order)
         for o, v in zip(out, vals):
             o[lo : lo + step] = v
+
+    starts = range(0, shape[0], step)
+    workers = min(_THREADS, len(starts))
+    if workers > 1:
+        # numpy releases the GIL inside its loops: blocks overlap on the cores.
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(workers) as pool:
+            list(pool.map(block, starts))
+    else:
+        for lo in starts:
+            block(lo)
     return tuple(out)
 
 
