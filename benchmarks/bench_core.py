@@ -1,0 +1,300 @@
+#!/usr/bin/env python
+"""Benchmark of the closed form against the truth model and the phasor floor.
+
+Two comparisons on the default scenario (``spinaxis.default_scenario()``),
+measured in one run:
+
+1. **Closed form vs truth model**, the same 12 outputs at N time points:
+   :func:`spinaxis.analytic.propagate_schedule` against
+   :func:`spinaxis.truth.integrate` (``solve_ivp``, DOP853, rtol 1e-10,
+   atol 1e-12, ``t_eval`` of N points), for N = 1e3, 1e4, 1e5.
+   Goal: at least 100x faster at N = 1e4.
+2. **Closed form vs the phasor floor** at N = 1e6: the closed form against a
+   bare numpy evaluation of the four phasors ``exp(i w t)`` it needs,
+   ``w`` in ``{Omega, r0 + Omega, r0, r0 - Omega}``.  No implementation of
+   the solution can do less work than evaluating those.
+   Goal: the closed form within 4x of the floor.
+
+Times are the best of k runs of :func:`time.perf_counter` (k is smaller for
+the slow truth model).  The script prints a table with PASS/FAIL for the two
+goals and writes the figures as JSON.  It is a script, not a test: timing
+depends on the machine, so nothing fails on a slow run unless ``--strict``.
+
+Usage::
+
+    python benchmarks/bench_core.py                    # full run
+    python benchmarks/bench_core.py --quick --out tmp/core.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import scipy
+
+import spinaxis
+from spinaxis import analytic, default_scenario, truth
+
+#: Truth-model settings of the comparison (the issue's goal is stated at these).
+RTOL = 1e-10
+ATOL = 1e-12
+METHOD = "DOP853"
+
+#: Sample counts of the truth comparison and of the floor comparison.
+TRUTH_POINTS = (1_000, 10_000, 100_000)
+FLOOR_POINTS = 1_000_000
+#: The same in ``--quick`` mode (a smoke run of a few seconds).
+QUICK_TRUTH_POINTS = (100, 1_000)
+QUICK_FLOOR_POINTS = 10_000
+
+#: Goals: closed form at least this much faster than solve_ivp at this N ...
+SPEEDUP_GOAL = 100.0
+SPEEDUP_GOAL_POINTS = 10_000
+#: ... and at most this many times the phasor floor at FLOOR_POINTS.
+FLOOR_GOAL = 4.0
+
+DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "core.json"
+
+
+def best_of(func, repeats):
+    """Smallest wall time of ``repeats`` calls of ``func()``, in s.
+
+    Parameters
+    ----------
+    func : callable
+        Called without arguments; its result is discarded.
+    repeats : int
+        Number of timed calls (>= 1).
+
+    Returns
+    -------
+    float
+        Best wall time, s (:func:`time.perf_counter`).
+    """
+    best = float("inf")
+    for _ in range(max(1, int(repeats))):
+        start = time.perf_counter()
+        func()
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def phasor_frequencies(body5, r0):
+    """The four frequencies ``Omega, r0 + Omega, r0, r0 - Omega``, rad/s (complex)."""
+    omega = complex(analytic.nutation_frequency(body5, r0))
+    return (omega, r0 + omega, complex(r0), r0 - omega)
+
+
+def phasor_floor(frequencies, t):
+    """Bare numpy evaluation of ``exp(i w t)`` for each frequency ``w``.
+
+    Parameters
+    ----------
+    frequencies : sequence of complex
+        rad/s.
+    t : ndarray, shape (N,)
+        s.
+
+    Returns
+    -------
+    list of complex ndarray, shape (N,)
+    """
+    return [np.exp(1j * w * t) for w in frequencies]
+
+
+def run(quick=False):
+    """Measure both comparisons and return the results as a JSON-ready dict.
+
+    Parameters
+    ----------
+    quick : bool, default False
+        Smaller sizes and single repeats (smoke run); the goals are then
+        evaluated at the largest sizes measured and are not meaningful.
+
+    Returns
+    -------
+    dict
+        Keys ``meta``, ``settings``, ``truth_comparison``,
+        ``floor_comparison`` and ``goals`` (times in s).
+    """
+    scenario = default_scenario()
+    state0 = scenario.initial.as_tuple()
+    body5 = scenario.body.as_tuple()
+    schedule = scenario.schedule().kernel()
+    duration = scenario.duration
+    truth_points = QUICK_TRUTH_POINTS if quick else TRUTH_POINTS
+    floor_points = QUICK_FLOOR_POINTS if quick else FLOOR_POINTS
+    fast_repeats = 1 if quick else 5
+    slow_repeats = 1 if quick else 2
+
+    def closed(t):
+        return analytic.propagate_schedule(state0, body5, schedule, t)
+
+    def integrated(t):
+        return truth.integrate(
+            state0, body5, schedule, t, rtol=RTOL, atol=ATOL, method=METHOD
+        )
+
+    # Warm up (imports, caches) outside the timings.
+    warm = np.linspace(0.0, duration, 11)
+    closed(warm)
+    integrated(warm)
+
+    truth_rows = []
+    for n in truth_points:
+        t = np.linspace(0.0, duration, n)
+        closed_s = best_of(lambda: closed(t), fast_repeats)
+        truth_s = best_of(lambda: integrated(t), slow_repeats)
+        # The two compute the same outputs: report how close they are.
+        states_closed = np.stack(closed(t), axis=1)
+        states_truth = integrated(t)
+        difference = np.max(np.abs(states_closed - states_truth), axis=0)
+        truth_rows.append(
+            {
+                "points": n,
+                "closed_form_s": closed_s,
+                "truth_s": truth_s,
+                "speedup": truth_s / closed_s,
+                "max_abs_difference": dict(zip(
+                    ("p", "q", "r", "psi", "phi", "theta", "v1", "v2", "v3", "x1", "x2", "x3"),
+                    (float(d) for d in difference),
+                )),
+            }
+        )
+
+    frequencies = phasor_frequencies(body5, state0[2])
+    t = np.linspace(0.0, duration, floor_points)
+    closed_s = best_of(lambda: closed(t), fast_repeats)
+    floor_s = best_of(lambda: phasor_floor(frequencies, t), fast_repeats)
+    floor_row = {
+        "points": floor_points,
+        "closed_form_s": closed_s,
+        "phasor_floor_s": floor_s,
+        "ratio": closed_s / floor_s,
+        "frequencies_rad_s": [[w.real, w.imag] for w in frequencies],
+    }
+
+    speed_row = next(
+        (row for row in truth_rows if row["points"] == SPEEDUP_GOAL_POINTS), truth_rows[-1]
+    )
+    goals = {
+        "speedup_vs_truth": {
+            "points": speed_row["points"],
+            "target_min": SPEEDUP_GOAL,
+            "measured": speed_row["speedup"],
+            "pass": bool(speed_row["speedup"] >= SPEEDUP_GOAL),
+        },
+        "ratio_to_phasor_floor": {
+            "points": floor_row["points"],
+            "target_max": FLOOR_GOAL,
+            "measured": floor_row["ratio"],
+            "pass": bool(floor_row["ratio"] <= FLOOR_GOAL),
+        },
+    }
+    meta = {
+        "spinaxis_version": spinaxis.__version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "machine": platform.machine(),
+        "processor": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "quick": bool(quick),
+        "scenario": "default_scenario()",
+        "duration_s": duration,
+    }
+    settings = {
+        "rtol": RTOL,
+        "atol": ATOL,
+        "method": METHOD,
+        "fast_repeats": fast_repeats,
+        "slow_repeats": slow_repeats,
+        "timer": "time.perf_counter, best of repeats",
+    }
+    return {
+        "meta": meta,
+        "settings": settings,
+        "truth_comparison": truth_rows,
+        "floor_comparison": floor_row,
+        "goals": goals,
+    }
+
+
+def _ms(seconds):
+    return f"{seconds * 1e3:10.3f}"
+
+
+def format_report(results):
+    """The printed table of a :func:`run` result (str)."""
+    lines = []
+    meta = results["meta"]
+    lines.append(
+        f"spinaxis {meta['spinaxis_version']}, python {meta['python']}, numpy {meta['numpy']}, "
+        f"scipy {meta['scipy']}, {meta['machine']}"
+        + ("  [QUICK smoke run: sizes reduced, goals not meaningful]" if meta["quick"] else "")
+    )
+    s = results["settings"]
+    lines.append(
+        f"default scenario, {meta['duration_s']:g} s; truth: solve_ivp {s['method']} "
+        f"rtol {s['rtol']:g} atol {s['atol']:g}; best of {s['fast_repeats']} (closed form, floor) "
+        f"/ {s['slow_repeats']} (truth)"
+    )
+    lines.append("")
+    lines.append(f"{'points':>9} {'closed [ms]':>11} {'truth [ms]':>11} {'speedup':>9}")
+    for row in results["truth_comparison"]:
+        lines.append(
+            f"{row['points']:>9d} {_ms(row['closed_form_s']):>11} {_ms(row['truth_s']):>11} "
+            f"{row['speedup']:>8.1f}x"
+        )
+    lines.append("")
+    f = results["floor_comparison"]
+    lines.append(f"{'points':>9} {'closed [ms]':>11} {'floor [ms]':>11} {'ratio':>9}")
+    lines.append(
+        f"{f['points']:>9d} {_ms(f['closed_form_s']):>11} {_ms(f['phasor_floor_s']):>11} "
+        f"{f['ratio']:>8.2f}x"
+    )
+    lines.append("")
+    g = results["goals"]["speedup_vs_truth"]
+    lines.append(
+        f"goal: closed form >= {g['target_min']:g}x faster than solve_ivp at {g['points']} points: "
+        f"{g['measured']:.1f}x  {'PASS' if g['pass'] else 'FAIL'}"
+    )
+    g = results["goals"]["ratio_to_phasor_floor"]
+    lines.append(
+        f"goal: closed form within {g['target_max']:g}x of the phasor floor at {g['points']} points: "
+        f"{g['measured']:.2f}x  {'PASS' if g['pass'] else 'FAIL'}"
+    )
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    """Command-line entry point; returns the exit status."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="small sizes, one repeat (smoke run)")
+    parser.add_argument(
+        "--out", default=str(DEFAULT_OUT), help=f"JSON output file (default {DEFAULT_OUT})"
+    )
+    parser.add_argument(
+        "--strict", action="store_true", help="exit 1 when a goal is not met"
+    )
+    args = parser.parse_args(argv)
+    results = run(quick=args.quick)
+    print(format_report(results))
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(results, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    print(f"wrote {out}")
+    if args.strict and not all(goal["pass"] for goal in results["goals"].values()):
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
