@@ -287,6 +287,9 @@ class TimeSection(Section):
     steps: Annotated[int, Strict(), Field(ge=2)] = 2001
 
 
+from .scenario_dispersion import DispersionsSection, MonteCarloSection, optional_section  # noqa: E402 - needs Section
+
+
 class ScenarioFile(Section):
     """The whole scenario file; one field per ``[section]``."""
 
@@ -295,6 +298,8 @@ class ScenarioFile(Section):
     loads: LoadsSection = LoadsSection()
     initial: InitialSection = InitialSection()
     time: TimeSection = TimeSection()
+    dispersions: DispersionsSection | None = optional_section()
+    montecarlo: MonteCarloSection | None = optional_section()
 
     @model_validator(mode="after")
     def _segments_cover_duration(self) -> "ScenarioFile":
