@@ -173,11 +173,25 @@ def run(quick=False):
     t = np.linspace(0.0, duration, floor_points)
     closed_s = best_of(lambda: closed(t), fast_repeats)
     floor_s = best_of(lambda: phasor_floor(frequencies, t), fast_repeats)
+    # The closed form may spread large calls over threads; the floor is one
+    # thread of numpy.  Also time it on one thread for a like-for-like ratio.
+    threads = getattr(analytic, "_THREADS", 1)
+    if threads > 1:
+        analytic._THREADS = 1
+        try:
+            single_s = best_of(lambda: closed(t), fast_repeats)
+        finally:
+            analytic._THREADS = threads
+    else:
+        single_s = closed_s
     floor_row = {
         "points": floor_points,
         "closed_form_s": closed_s,
         "phasor_floor_s": floor_s,
         "ratio": closed_s / floor_s,
+        "closed_form_threads": threads,
+        "closed_form_single_thread_s": single_s,
+        "ratio_single_thread": single_s / floor_s,
         "frequencies_rad_s": [[w.real, w.imag] for w in frequencies],
     }
 
@@ -259,6 +273,9 @@ def format_report(results):
     lines.append(
         f"{f['points']:>9d} {_ms(f['closed_form_s']):>11} {_ms(f['phasor_floor_s']):>11} "
         f"{f['ratio']:>8.2f}x"
+        + (f"  (closed form on {f['closed_form_threads']} threads; on 1 thread "
+           f"{f['closed_form_single_thread_s'] * 1e3:.3f} ms, {f['ratio_single_thread']:.2f}x)"
+           if f["closed_form_threads"] > 1 else "")
     )
     lines.append("")
     g = results["goals"]["speedup_vs_truth"]
