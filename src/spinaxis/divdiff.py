@@ -434,7 +434,7 @@ class ExpBasis:
                 total += self.phasor(key) * _poly_in_t(acc, t)
             flag = ~np.isfinite(total)
             if pairs:
-                flag |= self._abs_t() < SEPARATION / self._min_separation(frozenset(pairs))
+                flag |= self._horizon() < SEPARATION / self._min_separation(frozenset(pairs))
         if not flag.any():
             return total
         flat = flag.ravel()
@@ -448,10 +448,23 @@ class ExpBasis:
             self._inv[memo] = _min_abs([self.nodes[a] - self.nodes[b] for a, b in sorted(pairs)])
         return self._inv[memo]
 
-    def _abs_t(self):
-        if "abs_t" not in self._phasors:
-            self._phasors["abs_t"] = np.abs(self.t)
-        return self._phasors["abs_t"]
+    def _horizon(self):
+        """The time scale that decides which elements need the stable form.
+
+        The residue formula's rounding error is about ``eps / (|dz| t)^k``
+        relative to the divided difference *at that time*, but its absolute
+        error does not depend on t.  So along a time axis (``t`` of shape
+        ``(N,)`` or ``(N, 1, ...)``) the early samples are accurate relative
+        to the motion over the whole call as soon as the nodes are separated
+        on the scale of the horizon ``max |t|``; elsewhere ``|t|`` is used
+        element by element.
+        """
+        if "horizon" not in self._phasors:
+            abs_t = np.abs(self.t)
+            if abs_t.ndim >= 1 and all(d == 1 for d in abs_t.shape[1:]):
+                abs_t = np.max(abs_t)
+            self._phasors["horizon"] = abs_t
+        return self._phasors["horizon"]
 
     def _stable(self, terms, used, shape, flag):
         """Stable re-evaluation of a combination on the flagged elements."""
@@ -463,23 +476,34 @@ class ExpBasis:
         if series.any():
             # Taylor series of every term about mu, summed per power of t:
             # DD[Z](t) = e^{mu t} sum_m h_m(Z - mu) t^(m+n-1) / (m+n-1)!.
+            sel = np.zeros(flag.shape, dtype=bool)
+            sel[np.flatnonzero(flag)[series]] = True
+            ts = sub_t[series]
+            reach = float(np.max(_take(radius, shape, sel) * np.abs(ts)))
+            order = _series_order(reach)
+            scalar = all(np.ndim(self.nodes[k]) == 0 for k in used) and all(np.ndim(c) == 0 for c, _ in terms)
+            cast = complex if scalar else (lambda v: v)
+            mu_c = cast(mu)
             powers = {}
             for coef, spec in terms:
                 ys = []
                 for k, m in spec:
-                    ys.extend([self.nodes[k] - mu] * m)
+                    ys.extend([cast(self.nodes[k]) - mu_c] * m)
                 n = len(ys)
-                for m, h in enumerate(_complete_homogeneous(ys, _SERIES_TERMS)):
-                    powers[m + n - 1] = powers.get(m + n - 1, 0.0) + coef * h * (1.0 / factorial(m + n - 1))
-            top = max(powers)
-            coeffs = [powers.get(k, 0.0) for k in range(top + 1)]
-            sel = np.zeros(flag.shape, dtype=bool)
-            sel[np.flatnonzero(flag)[series]] = True
-            ts = sub_t[series]
-            acc = _take(np.asarray(coeffs[-1], dtype=complex), shape, sel)
-            for c in reversed(coeffs[:-1]):
-                acc = acc * ts + _take(np.asarray(c, dtype=complex), shape, sel)
-            result[series] = acc * np.exp(_take(np.asarray(mu, dtype=complex), shape, sel) * ts)
+                c = cast(coef)
+                for m, h in enumerate(_complete_homogeneous(ys, order)):
+                    powers[m + n - 1] = powers.get(m + n - 1, 0.0) + c * h * _INV_FACTORIAL[m + n - 1]
+            coeffs = [powers.get(k, 0.0) for k in range(max(powers) + 1)]
+            if scalar:
+                acc = coeffs[-1]
+                for c in reversed(coeffs[:-1]):
+                    acc = acc * ts + c
+                result[series] = acc * np.exp(mu_c * ts)
+            else:
+                acc = _take(np.asarray(coeffs[-1], dtype=complex), shape, sel)
+                for c in reversed(coeffs[:-1]):
+                    acc = acc * ts + _take(np.asarray(c, dtype=complex), shape, sel)
+                result[series] = acc * np.exp(_take(np.asarray(mu, dtype=complex), shape, sel) * ts)
         rest = ~series
         if rest.any():
             sel = np.zeros(flag.shape, dtype=bool)
@@ -496,8 +520,19 @@ class ExpBasis:
 
 #: Largest (max |z - mean z|) * |t| evaluated by the Taylor series of a combination.
 SERIES_RADIUS = 4.5
-#: Taylor terms of that series: 4.5^52 / 52! ~ 1e-34 of the leading term.
+#: Most Taylor terms of that series: 4.5^52 / 52! ~ 1e-34 of the leading term.
 _SERIES_TERMS = 52
+_INV_FACTORIAL = [1.0 / factorial(k) for k in range(_SERIES_TERMS + 16)]
+
+
+def _series_order(reach):
+    """Terms m with reach^m / m! below 1e-18 (at most _SERIES_TERMS)."""
+    term = 1.0
+    for m in range(1, _SERIES_TERMS + 1):
+        term = term * reach / m
+        if term < 1e-18:
+            return m
+    return _SERIES_TERMS
 
 
 def _is_one(x):
