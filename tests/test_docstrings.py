@@ -18,6 +18,8 @@ CORE_MODULES = [
     "spinaxis.model",
     "spinaxis.scenario",
     "spinaxis.simulate",
+    "spinaxis.plots",
+    "spinaxis.sweep",
 ]
 
 
