@@ -288,6 +288,7 @@ class TimeSection(Section):
 
 
 from .scenario_dispersion import DispersionsSection, MonteCarloSection, optional_section  # noqa: E402 - needs Section
+from .scenario_estimation import EstimatorSection, SensorsSection  # noqa: E402 - needs Section
 
 
 class ScenarioFile(Section):
@@ -300,6 +301,8 @@ class ScenarioFile(Section):
     time: TimeSection = TimeSection()
     dispersions: DispersionsSection | None = optional_section()
     montecarlo: MonteCarloSection | None = optional_section()
+    sensors: SensorsSection | None = optional_section()
+    estimator: EstimatorSection | None = optional_section()
 
     @model_validator(mode="after")
     def _segments_cover_duration(self) -> "ScenarioFile":
