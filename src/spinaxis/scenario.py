@@ -289,6 +289,7 @@ class TimeSection(Section):
 
 from .scenario_dispersion import DispersionsSection, MonteCarloSection, optional_section  # noqa: E402 - needs Section
 from .scenario_estimation import EstimatorSection, SensorsSection  # noqa: E402 - needs Section
+from .scenario_control import ControlSection  # noqa: E402 - needs Section
 
 
 class ScenarioFile(Section):
@@ -303,6 +304,7 @@ class ScenarioFile(Section):
     montecarlo: MonteCarloSection | None = optional_section()
     sensors: SensorsSection | None = optional_section()
     estimator: EstimatorSection | None = optional_section()
+    control: ControlSection | None = optional_section()
 
     @model_validator(mode="after")
     def _segments_cover_duration(self) -> "ScenarioFile":

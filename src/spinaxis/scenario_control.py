@@ -1,0 +1,225 @@
+"""The ``[control]`` scenario section: the torque-profile design problem.
+
+The section is optional. When a scenario file has no ``[control]`` table,
+:attr:`spinaxis.scenario.Scenario.raw` has no ``"control"`` key (the file and
+its TOML output stay exactly as before) and :func:`control_settings` returns
+the defaults below. When the table is given, it is validated here like every
+other section: unknown keys, wrong types, NaN or inf are errors that name the
+dotted TOML path (``control.max_torque``, ``control.terminal.coning``).
+
+.. code-block:: toml
+
+    [control]
+    segments = 40                 # piecewise-constant segments over [0, duration]
+    axes = ["x", "y"]             # body axes with a control torquer
+    max_torque = [50.0, 50.0]     # N m, bound on each axis (one per entry of axes)
+    cost = "effort"               # "effort" (integral |M|^2) | "fuel" (integral |M1| + |M2|)
+    mode = "segments"             # "segments" | "pulses"
+    pulses = 2                    # pulses per axis, in pulse mode
+    # impulse_budget = 600.0      # optional, N m s: integral of |M1| + |M2|
+    solver = "ipopt"              # "ipopt" | "qp" (fixed segments, effort cost)
+    margin = 0.01                 # design to (1 - margin) x each tolerance
+    [control.terminal]            # tolerances at t = duration; omit a key to leave it free
+    coning = 1e-5                 # rad/s
+    drift = 1e-3                  # m/s
+    pointing = 1e-4               # rad
+    # nutation = 1e-4             # rad
+    [control.robust]              # optional: relative 1-sigma dispersions, checked at +-level sigma
+    inertia = 0.03
+    rotor_momentum = 0.0
+    level = 3.0
+
+``[control.terminal]`` given without a key leaves that metric free; when the
+whole ``[control.terminal]`` table is omitted, the three tolerances above
+apply. The metrics are those of :mod:`spinaxis.trajectory`.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from pydantic import Field, Strict, model_validator
+
+from .scenario import KEY_COMMENTS, NonNegativeReal, PositiveReal, Section, fail
+
+__all__ = [
+    "AXES",
+    "COSTS",
+    "MODES",
+    "SOLVERS",
+    "TERMINAL_METRICS",
+    "DEFAULT_TOLERANCES",
+    "TerminalSection",
+    "RobustSection",
+    "ControlSection",
+    "control_settings",
+]
+
+#: Body axes that can carry a control torquer, in kernel order (M1, M2).
+AXES = ("x", "y")
+#: Accepted values of ``control.cost``.
+COSTS = ("effort", "fuel")
+#: Accepted values of ``control.mode``.
+MODES = ("segments", "pulses")
+#: Accepted values of ``control.solver``.
+SOLVERS = ("ipopt", "qp")
+#: Metrics that can be constrained at t = duration, with their units.
+TERMINAL_METRICS = {"coning": "rad/s", "drift": "m/s", "pointing": "rad", "nutation": "rad"}
+#: Tolerances used when ``[control.terminal]`` is omitted.
+DEFAULT_TOLERANCES = {"coning": 1e-5, "drift": 1e-3, "pointing": 1e-4}
+
+_HALF_PI = 1.5707963267948966
+
+Integer = Annotated[int, Strict()]
+OptionalPositive = PositiveReal | None
+
+
+class TerminalSection(Section):
+    """``[control.terminal]``: tolerances on the terminal metrics.
+
+    Each key is optional; an omitted (``None``) metric is left free.
+    ``coning`` in rad/s, ``drift`` in m/s, ``pointing`` and ``nutation`` in
+    rad (both < pi/2).
+    """
+
+    coning: OptionalPositive = None
+    drift: OptionalPositive = None
+    pointing: OptionalPositive = None
+    nutation: OptionalPositive = None
+
+    @model_validator(mode="after")
+    def _angles_below_right_angle(self) -> "TerminalSection":
+        for key in ("pointing", "nutation"):
+            value = getattr(self, key)
+            if value is not None and not value < _HALF_PI:
+                raise fail(key, f"must be < pi/2 rad, got {value!r}")
+        return self
+
+    def tolerances(self) -> dict[str, float]:
+        """The constrained metrics only, ``{name: tolerance}``."""
+        return {k: getattr(self, k) for k in TERMINAL_METRICS if getattr(self, k) is not None}
+
+
+class RobustSection(Section):
+    """``[control.robust]``: relative 1-sigma dispersions for a robust design.
+
+    ``inertia`` disperses each of D1, D2, D3 independently by the factor
+    ``1 +- level * inertia``; ``rotor_momentum`` disperses ``lambda3`` by
+    ``1 +- level * rotor_momentum`` (relative, so it needs a non-zero
+    ``body.rotor_momentum``). The design must meet the tolerances at every
+    corner of that box and at the nominal body.
+    """
+
+    inertia: NonNegativeReal = 0.0
+    rotor_momentum: NonNegativeReal = 0.0
+    level: PositiveReal = 3.0
+
+    @model_validator(mode="after")
+    def _inertia_stays_positive(self) -> "RobustSection":
+        if not self.level * self.inertia < 1.0:
+            raise fail(
+                "inertia",
+                f"level * inertia must be < 1 so that every corner keeps positive inertias, "
+                f"got {self.level!r} * {self.inertia!r}",
+            )
+        return self
+
+
+class ControlSection(Section):
+    """``[control]``: the torque-profile design problem (see the module notes)."""
+
+    segments: Annotated[int, Strict(), Field(ge=1, le=10000)] = 40
+    axes: list[Annotated[str, Strict()]] = ["x", "y"]
+    max_torque: list[PositiveReal] = [50.0, 50.0]
+    cost: Annotated[str, Strict()] = "effort"
+    mode: Annotated[str, Strict()] = "segments"
+    pulses: Annotated[int, Strict(), Field(ge=1, le=100)] = 2
+    impulse_budget: OptionalPositive = None
+    solver: Annotated[str, Strict()] = "ipopt"
+    margin: Annotated[float, Strict(), Field(allow_inf_nan=False, ge=0.0, lt=1.0)] = 0.01
+    terminal: TerminalSection = TerminalSection(**DEFAULT_TOLERANCES)
+    robust: RobustSection | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _default_torque_per_axis(cls, data: Any) -> Any:
+        # An omitted max_torque means 50 N m on every listed axis.
+        if isinstance(data, dict) and "max_torque" not in data and isinstance(data.get("axes"), list):
+            data = {**data, "max_torque": [50.0] * len(data["axes"])}
+        return data
+
+    @model_validator(mode="after")
+    def _choices(self) -> "ControlSection":
+        for key, allowed in (("cost", COSTS), ("mode", MODES), ("solver", SOLVERS)):
+            value = getattr(self, key)
+            if value not in allowed:
+                raise fail(key, f"must be one of {', '.join(map(repr, allowed))}, got {value!r}")
+        if not self.axes:
+            raise fail("axes", "must list at least one axis ('x', 'y')")
+        for k, axis in enumerate(self.axes):
+            if axis not in AXES:
+                raise fail(f"axes[{k}]", f"must be 'x' or 'y' (body axes with a torquer), got {axis!r}")
+        if len(set(self.axes)) != len(self.axes):
+            raise fail("axes", f"must not repeat an axis, got {self.axes!r}")
+        if len(self.max_torque) != len(self.axes):
+            raise fail(
+                "max_torque",
+                f"must have one value per entry of control.axes ({len(self.axes)}), "
+                f"got {len(self.max_torque)}",
+            )
+        if self.solver == "qp" and (self.mode != "segments" or self.cost != "effort"):
+            raise fail(
+                "solver",
+                "'qp' needs mode = 'segments' and cost = 'effort' (the problem is then a convex "
+                f"quadratic program); got mode = {self.mode!r}, cost = {self.cost!r}",
+            )
+        return self
+
+    def torque_bound(self, axis: str) -> float:
+        """Bound ``max_torque`` (N m) of body axis ``axis`` ('x' or 'y'); 0 if it has no torquer."""
+        return self.max_torque[self.axes.index(axis)] if axis in self.axes else 0.0
+
+
+def control_settings(scenario: Any) -> ControlSection:
+    """The validated ``[control]`` section of a scenario, or its defaults.
+
+    Parameters
+    ----------
+    scenario : spinaxis.scenario.Scenario
+        A validated scenario.
+
+    Returns
+    -------
+    ControlSection
+        The file's ``[control]`` table; :class:`ControlSection` defaults
+        when the scenario has none.
+    """
+    raw = getattr(scenario, "raw", {}) or {}
+    if raw.get("control") is None:
+        return ControlSection()
+    return ControlSection.model_validate(raw["control"])
+
+
+KEY_COMMENTS.update(
+    {
+        "control": "torque-profile design (spinaxis optimise)",
+        "control.segments": "piecewise-constant segments over [0, duration]",
+        "control.axes": "body axes with a control torquer",
+        "control.max_torque": "N m, bound on each axis",
+        "control.cost": '"effort" | "fuel"',
+        "control.mode": '"segments" | "pulses"',
+        "control.pulses": "pulses per axis, in pulse mode",
+        "control.impulse_budget": "N m s, integral of |M1| + |M2|",
+        "control.solver": '"ipopt" | "qp"',
+        "control.margin": "design to (1 - margin) x each tolerance",
+        "control.terminal": "tolerances at t = duration; omit a key to leave it free",
+        "control.terminal.coning": "rad/s",
+        "control.terminal.drift": "m/s",
+        "control.terminal.pointing": "rad",
+        "control.terminal.nutation": "rad",
+        "control.robust": "relative 1-sigma dispersions, checked at +-level sigma",
+        "control.robust.inertia": "relative, each of D1, D2, D3",
+        "control.robust.rotor_momentum": "relative, lambda3",
+        "control.robust.level": "corners at +-level sigma",
+    }
+)
