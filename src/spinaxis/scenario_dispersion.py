@@ -213,7 +213,13 @@ class DispersionsSection(Section):
     def _no_axial_torque(self) -> "DispersionsSection":
         kind, *spread = spread_components(self.torque, 3)[2]
         if any(value != 0.0 for value in spread):
-            raise fail("torque", "M3 must not be dispersed (the closed forms need M3 = 0)")
+            hint = (
+                "; give per-component bounds with [0.0, 0.0] for M3, "
+                "{uniform = [[lo, hi], [lo, hi], [0.0, 0.0]]}"
+                if kind == "uniform"
+                else ""
+            )
+            raise fail("torque", f"M3 must not be dispersed (the closed forms need M3 = 0){hint}")
         return self
 
 
