@@ -1,0 +1,848 @@
+r"""Process and measurement models of the estimators, built from the core model.
+
+Nothing here integrates numerically: the linear Kalman filter steps with the
+exact discretisation of :mod:`spinaxis.linear`, and the unscented filter
+steps with the closed form of :mod:`spinaxis.analytic`.
+
+Estimated state
+---------------
+The state is a subset of, in this order (:data:`STATE_ORDER`)::
+
+    p, q, psi, phi, u_re, u_im, M1, M2, lam, bias_p, bias_q
+
+* ``p, q`` (rad/s) and ``psi, phi`` (rad): transverse rates and 3-1-2 angles,
+  always estimated;
+* ``u_re, u_im`` (m/s): the transverse velocity ``u = e^{-i theta} (v1 + i
+  v2)`` in the frame turning with ``theta = theta0 + r0 t`` (MODEL.md, "The
+  same model as a linear time-invariant system"), kf only, optional;
+* ``M1, M2`` (N m): the unknown transverse disturbance torques, random
+  constants (or random walks) offset from the scenario's ``[loads].torque``,
+  which is their prior mean;
+* ``lam`` (N m s): the effective axial gyrostatic momentum, ukf only, when
+  its prior sigma is > 0;
+* ``bias_p, bias_q`` (rad/s): constant gyro biases, when their prior sigma
+  is > 0.
+
+The spin rate ``r0`` and ``theta0`` are parameters (the scenario's initial
+``r`` and ``theta``): the linearisation holds ``r = r0``.
+
+Process models
+--------------
+On a load segment with force ``f`` the rows ``p, q, psi, phi`` (and ``u``)
+of the linear model ``x' = A x + B [M1, M2, f1, f2, f3]`` (MODEL.md) do not
+depend on ``Re rho, Im rho, v3, x3``, so the matching block of
+``expm(A dt)`` is the exponential of the block: :func:`spinaxis.linear.discretise`
+gives the exact transition of the estimated states, and its input matrix
+gives the columns of the torque states (constant over a step).  A step
+that crosses a segment boundary is split there and composed exactly; at the
+boundary the torque states jump by the change of the prior mean.
+
+For the unscented filter the attitude block is propagated by the closed form
+(:func:`spinaxis.analytic.propagate`, MODEL.md eqs. (3), (6)-(11)).  It is
+affine in ``(p, q, psi, phi, M1, M2)`` for a given ``lam``; its matrix
+``Phi(lam; dt)`` is evaluated by one vectorised closed-form call on
+Chebyshev nodes in ``lam`` and interpolated (see
+:class:`ClosedFormTransition`), which reproduces the direct call to about
+1e-15 (tested) at a fraction of its cost.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from filterpy.common import van_loan_discretization
+from pydantic import ValidationError
+
+from spinaxis import analytic, linear
+from spinaxis.errors import ModelError, ScenarioError
+from spinaxis.scenario_estimation import (
+    EstimatorSection,
+    SensorsSection,
+    estimator_section,
+    sensors_section,
+)
+
+__all__ = [
+    "STATE_ORDER",
+    "UNITS",
+    "FUSED_COLUMNS",
+    "state_names",
+    "EstimationProblem",
+    "LinearProcessModel",
+    "ClosedFormTransition",
+    "closed_form_attitude",
+    "MeasurementModel",
+]
+
+#: Every state an estimator can carry, in state-vector order.
+STATE_ORDER = ("p", "q", "psi", "phi", "u_re", "u_im", "M1", "M2", "lam", "bias_p", "bias_q")
+
+#: SI unit of every estimated state.
+UNITS = {
+    "p": "rad/s", "q": "rad/s", "psi": "rad", "phi": "rad", "u_re": "m/s", "u_im": "m/s",
+    "M1": "N m", "M2": "N m", "lam": "N m s", "bias_p": "rad/s", "bias_q": "rad/s",
+}
+
+#: Measurement columns an estimator fuses (``gyro_r`` is read but not
+#: fused: the spin rate ``r0`` is a parameter of the linearisation).
+FUSED_COLUMNS = ("gyro_p", "gyro_q", "att_psi", "att_phi", "vel_x", "vel_y")
+
+#: Indices of p, q, psi, phi, u_re, u_im in spinaxis.linear.STATE_NAMES.
+_LINEAR_INDEX = {name: linear.STATE_NAMES.index(name) for name in ("p", "q", "psi", "phi", "u_re", "u_im")}
+
+#: Step lengths are cached per dt rounded to this many decimals (s): 1e-12 s
+#: changes ``expm(A dt)`` by about |A| 1e-12, far below any tolerance.
+DT_DECIMALS = 12
+
+#: Largest number of cached steps per model (irregular sampling would
+#: otherwise grow the cache without bound).
+CACHE_SIZE = 512
+
+
+def state_names(*, velocity: bool = False, torque: bool = True, lam: bool = False,
+                bias: bool = False) -> tuple[str, ...]:
+    """Names of an estimator's state vector, in :data:`STATE_ORDER`.
+
+    Parameters
+    ----------
+    velocity : bool, default False
+        Include ``u_re, u_im`` (transverse velocity in the turning frame).
+    torque : bool, default True
+        Include ``M1, M2``.
+    lam : bool, default False
+        Include ``lam``.
+    bias : bool, default False
+        Include ``bias_p, bias_q``.
+
+    Returns
+    -------
+    tuple of str
+
+    Examples
+    --------
+    >>> state_names()
+    ('p', 'q', 'psi', 'phi', 'M1', 'M2')
+    """
+    keep = {"p", "q", "psi", "phi"}
+    if velocity:
+        keep |= {"u_re", "u_im"}
+    if torque:
+        keep |= {"M1", "M2"}
+    if lam:
+        keep.add("lam")
+    if bias:
+        keep |= {"bias_p", "bias_q"}
+    return tuple(name for name in STATE_ORDER if name in keep)
+
+
+def _dt_key(dt: float) -> float:
+    return round(float(dt), DT_DECIMALS)
+
+
+class _LRU(OrderedDict):
+    """A small least-recently-used cache (``get`` refreshes, ``put`` evicts)."""
+
+    def __init__(self, size: int = CACHE_SIZE) -> None:
+        super().__init__()
+        self.size = size
+
+    def lookup(self, key: Any) -> Any:
+        value = super().get(key)
+        if value is not None:
+            self.move_to_end(key)
+        return value
+
+    def put(self, key: Any, value: Any) -> Any:
+        self[key] = value
+        if len(self) > self.size:
+            self.popitem(last=False)
+        return value
+
+
+# ---------------------------------------------------------------------------
+# The estimation problem: scenario -> parameters, prior and noise
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class EstimationProblem:
+    """Everything a filter needs from a scenario, validated once.
+
+    Build it with :meth:`from_scenario`.
+
+    Attributes
+    ----------
+    body5 : tuple of 5 float
+        ``D1, D2, D3`` (kg m^2), prior ``lam`` (N m s), ``mass`` (kg).
+    r0 : float
+        Spin rate of the linearisation, rad/s (scenario ``initial.rates[2]``).
+    theta0 : float
+        Spin angle at t = 0, rad (``initial.angles[2]``); the turning frame
+        of ``u`` is at ``theta0 + r0 t``.
+    segments : tuple of (t_start, t_end, load6)
+        The scenario's load schedule (s, N m, N); ``M3`` must be 0.  The
+        forces are known inputs, the torques the prior mean of ``M1, M2``.
+    filter : {"kf", "ukf"}
+        Filter kind the problem was built for.
+    names : tuple of str
+        State names (:func:`state_names`).
+    x0 : ndarray, shape (n,)
+        Prior mean at t = 0 in ``names`` order (scenario initial state,
+        torques of the first segment, ``lam``, zero bias).
+    P0 : ndarray, shape (n, n)
+        Prior covariance at t = 0 (diagonal, from ``[estimator]``).
+    sensors : SensorsSection
+        The ``[sensors]`` section (noise sigmas give ``R``).
+    estimator : EstimatorSection
+        The ``[estimator]`` section, with the caller's overrides applied.
+    """
+
+    body5: tuple[float, float, float, float, float]
+    r0: float
+    theta0: float
+    segments: tuple[tuple[float, float, tuple[float, ...]], ...]
+    filter: str
+    names: tuple[str, ...]
+    x0: np.ndarray = field(repr=False)
+    P0: np.ndarray = field(repr=False)
+    sensors: SensorsSection = field(repr=False)
+    estimator: EstimatorSection = field(repr=False)
+
+    @classmethod
+    def from_scenario(cls, scenario: Any, filter: str | None = None, **options: Any) -> "EstimationProblem":
+        """Build the problem from a scenario's sections.
+
+        Parameters
+        ----------
+        scenario : spinaxis.scenario.Scenario
+            Body, loads (prior torque mean, known forces), initial state
+            (prior mean), ``[sensors]`` and ``[estimator]``.
+        filter : {"kf", "ukf"}, optional
+            Overrides ``estimator.filter``.
+        **options
+            Overrides of other ``[estimator]`` keys (``torque_sigma=5.0``,
+            ``velocity=True``, ...), validated like the file.
+
+        Returns
+        -------
+        EstimationProblem
+
+        Raises
+        ------
+        spinaxis.errors.ScenarioError
+            If an override is invalid (field ``estimator.<key>``), or the
+            velocity state is requested for the ukf.
+        spinaxis.errors.ModelError
+            If a load segment has ``M3 != 0`` (the linearisation holds
+            ``r = r0``).
+        """
+        est = estimator_section(scenario)
+        if filter is not None:
+            options["filter"] = filter
+        if options:
+            try:
+                est = EstimatorSection.model_validate({**est.model_dump(), **options})
+            except ValidationError as exc:
+                error = exc.errors(include_url=False)[0]
+                where = ".".join(str(part) for part in error["loc"]) or "<options>"
+                raise ScenarioError(f"estimator.{where}", str(error["msg"]).lower()) from None
+        sens = sensors_section(scenario)
+        body5 = tuple(float(v) for v in scenario.body.as_tuple())
+        rates, angles = scenario.initial.rates, scenario.initial.angles
+        r0, theta0 = float(rates[2]), float(angles[2])
+        segments = tuple(
+            (float(a), float(b), tuple(float(v) for v in load)) for a, b, load in scenario.schedule().kernel()
+        )
+        for k, (_a, _b, load) in enumerate(segments):
+            if load[2] != 0.0:
+                raise ModelError(
+                    f"loads: segment {k} has M3 = {load[2]} N m; the estimators' linearisation "
+                    "holds the spin rate at r0 and needs M3 = 0"
+                )
+        if est.filter == "ukf" and est.velocity:
+            raise ScenarioError("estimator.velocity", "the transverse velocity state is available with filter = 'kf' only")
+        names = state_names(
+            velocity=est.velocity and est.filter == "kf",
+            torque=est.torque_sigma > 0.0,
+            lam=est.filter == "ukf" and est.lam_sigma > 0.0,
+            bias=est.bias_sigma > 0.0,
+        )
+        velocity = scenario.initial.velocity
+        u0 = np.exp(-1j * theta0) * complex(velocity[0], velocity[1])
+        first_torque = segments[0][2]
+        means = {
+            "p": rates[0], "q": rates[1], "psi": angles[0], "phi": angles[1],
+            "u_re": u0.real, "u_im": u0.imag, "M1": first_torque[0], "M2": first_torque[1],
+            "lam": body5[3], "bias_p": 0.0, "bias_q": 0.0,
+        }
+        sigmas = {
+            "p": est.rate_sigma, "q": est.rate_sigma, "psi": est.angle_sigma, "phi": est.angle_sigma,
+            "u_re": est.velocity_sigma, "u_im": est.velocity_sigma,
+            "M1": est.torque_sigma, "M2": est.torque_sigma, "lam": est.lam_sigma,
+            "bias_p": est.bias_sigma, "bias_q": est.bias_sigma,
+        }
+        x0 = np.array([float(means[n]) for n in names])
+        P0 = np.diag([float(sigmas[n]) ** 2 for n in names])
+        return cls(body5, r0, theta0, segments, est.filter, names, x0, P0, sens, est)
+
+    @property
+    def n(self) -> int:
+        """Number of states."""
+        return len(self.names)
+
+    def index(self, name: str) -> int:
+        """Position of state ``name`` in the state vector (KeyError if absent)."""
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise KeyError(f"state {name!r} is not estimated (states: {', '.join(self.names)})") from None
+
+    @property
+    def t_end(self) -> float:
+        """End of the load schedule, s: the latest time a filter can reach."""
+        return self.segments[-1][1]
+
+    def segment_of(self, t: float) -> int:
+        """Index of the segment holding time ``t`` (a boundary belongs to the
+        earlier segment, as in the core's schedules).
+
+        Parameters
+        ----------
+        t : float
+            Time, s, in ``[0, t_end]``.
+
+        Returns
+        -------
+        int
+        """
+        ends = [seg[1] for seg in self.segments]
+        k = bisect.bisect_left(ends, t)
+        return min(k, len(self.segments) - 1)
+
+    def pieces(self, t0: float, t1: float) -> list[tuple[float, int]]:
+        """Split the step ``(t0, t1]`` at segment boundaries.
+
+        Parameters
+        ----------
+        t0, t1 : float
+            Step start and end, s, ``0 <= t0 < t1 <= t_end``.
+
+        Returns
+        -------
+        list of (dt, segment)
+            Consecutive pieces with their length (s) and segment index.
+
+        Raises
+        ------
+        spinaxis.errors.ModelError
+            If ``t1`` is after the end of the load schedule.
+        """
+        if t1 > self.t_end * (1.0 + 1e-12) + 1e-12:
+            raise ModelError(
+                f"t = {t1!r} s is after the end of the scenario's load schedule "
+                f"({self.t_end!r} s); extend time.duration or the segments"
+            )
+        k0, k1 = self.segment_of(t0), self.segment_of(t1)
+        if k0 == k1:
+            return [(t1 - t0, k0)]
+        out = []
+        start = t0
+        for k in range(k0, k1 + 1):
+            end = min(self.segments[k][1], t1)
+            if end > start:
+                out.append((end - start, k))
+            start = end
+        return out
+
+    def torque_prior(self, segment: int) -> np.ndarray:
+        """Prior mean ``(M1, M2)`` of segment ``segment``, N m."""
+        load = self.segments[segment][2]
+        return np.array([load[0], load[1]])
+
+    def noise_sigma(self, column: str) -> float:
+        """1-sigma noise of a fused measurement column (rad/s, rad or m/s)."""
+        if column.startswith("gyro"):
+            return self.sensors.gyro_noise
+        if column.startswith("att"):
+            return self.sensors.attitude_noise
+        return self.sensors.velocity_noise
+
+
+# ---------------------------------------------------------------------------
+# Linear process model (kf): the exact discretisation, cached per dt
+# ---------------------------------------------------------------------------
+
+
+class LinearProcessModel:
+    r"""Exact discrete process ``x[k+1] = F x[k] + c + w`` of the kf.
+
+    Parameters
+    ----------
+    problem : EstimationProblem
+        Body, spin rate, schedule and state layout.
+
+    Attributes
+    ----------
+    names : tuple of str
+        State names, length n.
+    cache : OrderedDict
+        ``(dt, segment) -> (F, c, Q)`` for single-segment steps, at most
+        :data:`CACHE_SIZE` entries.
+
+    Notes
+    -----
+    For one segment with load ``(M1, M2, 0, f1, f2, f3)``:
+    ``F10, G10 = spinaxis.linear.discretise(body5, r0, load6, dt)``; the
+    estimated dynamic states ``s`` (``p, q, psi, phi`` and optionally
+    ``u``) take ``F[s, s] = F10[s, s]`` and, for the torque states,
+    ``F[s, M] = G10[s, :2]``; torques, ``lam`` and biases are constant
+    (identity rows).  The known force enters ``c = G10[s, 2:4] [f1, f2]``
+    (``f3`` only through ``A``), and known torques (``torque_sigma = 0``)
+    ``c += G10[s, :2] [M1, M2]``.  With ``torque_walk = w > 0`` the
+    process noise is ``Q = integral_0^dt e^{A s} L L^T e^{A^T s} ds`` with
+    ``L = w`` on the torque rows, by Van Loan's method
+    (:func:`filterpy.common.van_loan_discretization`); otherwise ``Q = 0``.
+    """
+
+    def __init__(self, problem: EstimationProblem) -> None:
+        self.problem = problem
+        self.names = problem.names
+        n = problem.n
+        self._n = n
+        self._dyn = [i for i, name in enumerate(self.names) if name in _LINEAR_INDEX]
+        self._dyn_lin = [_LINEAR_INDEX[self.names[i]] for i in self._dyn]
+        self._torque = [self.names.index(m) for m in ("M1", "M2") if m in self.names]
+        self.cache: _LRU = _LRU()
+        self._zero_c = np.zeros(n)
+        self._zero_q = np.zeros((n, n))
+
+    def _load(self, segment: int) -> tuple[float, ...]:
+        load = self.problem.segments[segment][2]
+        return (load[0], load[1], 0.0, load[3], load[4], load[5])
+
+    def continuous(self, segment: int) -> tuple[np.ndarray, np.ndarray]:
+        """Continuous matrices of the estimated states on one segment.
+
+        Parameters
+        ----------
+        segment : int
+            Load segment index.
+
+        Returns
+        -------
+        A : ndarray, shape (n, n)
+            ``x' = A x + b`` on the estimated states (torque states as
+            columns of the core's ``B``).
+        b : ndarray, shape (n,)
+            Constant forcing (known force, and known torques when they
+            are not states).
+        """
+        p = self.problem
+        load = self._load(segment)
+        a10, b10 = linear.matrices(p.body5, p.r0, load)
+        a = np.zeros((self._n, self._n))
+        a[np.ix_(self._dyn, self._dyn)] = a10[np.ix_(self._dyn_lin, self._dyn_lin)]
+        u = linear.input_vector(load)
+        b = np.zeros(self._n)
+        b[self._dyn] = b10[self._dyn_lin, 2:4] @ u[2:4]
+        if self._torque:
+            a[np.ix_(self._dyn, self._torque)] = b10[self._dyn_lin, 0:2]
+        else:
+            b[self._dyn] += b10[self._dyn_lin, 0:2] @ u[0:2]
+        return a, b
+
+    def _single(self, dt: float, segment: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        key = (_dt_key(dt), segment)
+        hit = self.cache.lookup(key)
+        if hit is not None:
+            return hit
+        p = self.problem
+        load = self._load(segment)
+        f10, g10 = linear.discretise(p.body5, p.r0, load, key[0])
+        f = np.eye(self._n)
+        f[np.ix_(self._dyn, self._dyn)] = f10[np.ix_(self._dyn_lin, self._dyn_lin)]
+        u = linear.input_vector(load)
+        c = np.zeros(self._n)
+        c[self._dyn] = g10[self._dyn_lin, 2:4] @ u[2:4]
+        if self._torque:
+            f[np.ix_(self._dyn, self._torque)] = g10[self._dyn_lin, 0:2]
+        else:
+            c[self._dyn] += g10[self._dyn_lin, 0:2] @ u[0:2]
+        walk = p.estimator.torque_walk
+        if walk > 0.0 and self._torque:
+            a, _b = self.continuous(segment)
+            noise = np.zeros((self._n, len(self._torque)))
+            noise[self._torque, range(len(self._torque))] = walk
+            _phi, q = van_loan_discretization(a, noise, key[0])
+            q = 0.5 * (q + q.T)
+        else:
+            q = self._zero_q
+        if not c.any():
+            c = self._zero_c
+        for arr in (f, c, q):
+            arr.setflags(write=False)
+        return self.cache.put(key, (f, c, q))
+
+    def step(self, t0: float, t1: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Transition from ``t0`` to ``t1``.
+
+        Parameters
+        ----------
+        t0, t1 : float
+            Step start and end, s (``t1 > t0``).
+
+        Returns
+        -------
+        F : ndarray, shape (n, n)
+            State transition.
+        c : ndarray, shape (n,)
+            Known forcing over the step (force, known torques, and the jumps
+            of the torque prior mean at segment boundaries).
+        Q : ndarray, shape (n, n)
+            Process noise covariance accumulated over the step.
+
+        Notes
+        -----
+        Pieces on successive segments compose as ``F = F2 F1``,
+        ``c = F2 (c1 + J) + c2`` and ``Q = F2 Q1 F2^T + Q2``, where ``J``
+        adds the change of the prior torque mean to the torque states.
+        Single-segment steps are cached (read-only arrays).
+        """
+        problem = self.problem
+        prev = problem.segment_of(t0)
+        pieces = problem.pieces(t0, t1)
+        if len(pieces) == 1 and pieces[0][1] == prev:
+            return self._single(pieces[0][0], prev)
+        f_tot = np.eye(self._n)
+        c_tot = np.zeros(self._n)
+        q_tot = np.zeros((self._n, self._n))
+        for dt, seg in pieces:
+            if seg != prev and self._torque:
+                c_tot[self._torque] += problem.torque_prior(seg) - problem.torque_prior(prev)
+            f, c, q = self._single(dt, seg)
+            f_tot = f @ f_tot
+            c_tot = f @ c_tot + c
+            q_tot = f @ q_tot @ f.T + q
+            prev = seg
+        return f_tot, c_tot, 0.5 * (q_tot + q_tot.T)
+
+
+# ---------------------------------------------------------------------------
+# Closed-form process model (ukf)
+# ---------------------------------------------------------------------------
+
+
+def closed_form_attitude(x4, torque, lam, body5, r0, dt):
+    """Closed-form attitude block over ``dt``, for arrays of states.
+
+    Parameters
+    ----------
+    x4 : array_like, shape (K, 4)
+        ``p, q`` (rad/s), ``psi, phi`` (rad) at the step start.
+    torque : array_like, shape (K, 2)
+        ``M1, M2`` (N m), constant over the step.
+    lam : float or array_like, shape (K,)
+        Effective axial gyrostatic momentum, N m s.
+    body5 : sequence of 5 float
+        ``D1, D2, D3`` (kg m^2), ``lam`` (ignored, replaced by ``lam``),
+        ``mass`` (kg).
+    r0 : float
+        Spin rate, rad/s.
+    dt : float
+        Step, s.
+
+    Returns
+    -------
+    ndarray, shape (K, 4)
+        ``p, q, psi, phi`` at the step end.
+
+    Notes
+    -----
+    One call of :func:`spinaxis.analytic.propagate` (MODEL.md eqs. (3),
+    (6)-(11)) vectorised over the K rows.  The attitude block does not
+    depend on ``theta``, the velocity or the force, which are set to 0.
+    """
+    x4 = np.asarray(x4, dtype=float)
+    torque = np.asarray(torque, dtype=float)
+    zero = np.zeros(x4.shape[0])
+    state = (x4[:, 0], x4[:, 1], r0, x4[:, 2], x4[:, 3], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    body = (body5[0], body5[1], body5[2], np.broadcast_to(np.asarray(lam, dtype=float), zero.shape), body5[4])
+    load = (torque[:, 0], torque[:, 1], 0.0, 0.0, 0.0, 0.0)
+    out = analytic.propagate(state, body, load, float(dt))
+    return np.stack([np.broadcast_to(out[i], zero.shape) for i in (0, 1, 3, 4)], axis=-1)
+
+
+#: Chebyshev degrees tried for the lam table, in order.
+_CHEB_DEGREES = (16, 32, 64, 128)
+#: A table is accepted when its last quarter of Chebyshev coefficients is
+#: below this, relative to each entry's largest (converged to round-off) ...
+_CHEB_TOL = 1e-13
+#: ... and keeps the coefficients above this relative size.
+_CHEB_KEEP = 1e-15
+
+
+class ClosedFormTransition:
+    r"""Closed-form attitude transition ``Phi(lam; dt)``, tabulated in ``lam``.
+
+    For a fixed ``lam`` the closed form maps ``(p, q, psi, phi, M1, M2)`` at
+    the start of a step linearly to ``(p, q, psi, phi)`` at its end, so
+    ``x_att[k+1] = Phi(lam; dt) [x_att[k]; M]`` with ``Phi`` of shape (4, 6).
+    Its entries are entire functions of ``lam`` (they depend on it through
+    ``a1, a2`` and even functions of ``Omega``, MODEL.md "Closed forms").
+
+    Parameters
+    ----------
+    body5 : sequence of 5 float
+        ``D1, D2, D3`` (kg m^2), prior ``lam`` (N m s), ``mass`` (kg).
+    r0 : float
+        Spin rate, rad/s.
+    lam_center : float
+        Centre of the tabulated ``lam`` interval, N m s.
+    lam_halfwidth : float
+        Half width of the interval, N m s (0: ``lam`` is fixed and the
+        table is the single matrix at ``lam_center``).
+    mode : {"table", "direct"}, default "table"
+        ``"table"`` interpolates ``Phi``; ``"direct"`` calls the closed form
+        on the states at every step (:func:`closed_form_attitude`), the
+        reference the table is tested against.
+
+    Attributes
+    ----------
+    tables : OrderedDict
+        ``dt -> (center, halfwidth, coefficients)``, coefficients of shape
+        (degree, 24) (Chebyshev series of the 24 entries of ``Phi``).
+    rebuilds : int
+        Number of tables rebuilt because a sigma point left the interval.
+
+    Notes
+    -----
+    A table is built by one call of :func:`spinaxis.analytic.propagate` on
+    the 6 unit vectors at the Chebyshev nodes ``lam_j = c + h cos(pi (j +
+    1/2) / N)``; the coefficients follow from the discrete cosine
+    transform, and the degree is raised (16 to 128) until the last quarter
+    of the coefficients of every entry is below 1e-13 of its largest (the
+    series has converged to round-off); terms below 1e-15 are dropped.  Evaluating
+    the series costs one Clenshaw recursion, instead of the closed form's
+    divided differences at every step.
+    """
+
+    def __init__(self, body5, r0, lam_center, lam_halfwidth, mode="table") -> None:
+        if mode not in ("table", "direct"):
+            raise ModelError(f"mode: must be 'table' or 'direct', got {mode!r}")
+        self.body5 = tuple(float(v) for v in body5)
+        self.r0 = float(r0)
+        self.center = float(lam_center)
+        self.halfwidth = float(lam_halfwidth)
+        self.mode = mode
+        self.tables: _LRU = _LRU()
+        self.rebuilds = 0
+        self._basis = np.eye(6)
+
+    def _phi_at(self, lam: np.ndarray, dt: float) -> np.ndarray:
+        """Closed-form Phi at each lam, shape (len(lam), 4, 6): one call."""
+        k = lam.size
+        basis = np.tile(self._basis, (k, 1))  # (6k, 6), rows: lam-major
+        lams = np.repeat(lam, 6)
+        out = closed_form_attitude(basis[:, :4], basis[:, 4:], lams, self.body5, self.r0, dt)
+        return out.reshape(k, 6, 4).transpose(0, 2, 1)
+
+    def _build(self, dt: float, center: float, halfwidth: float):
+        if halfwidth == 0.0:
+            phi = self._phi_at(np.array([center]), dt)[0]
+            return (center, 0.0, phi.reshape(1, 24))
+        for degree in _CHEB_DEGREES:
+            j = np.arange(degree)
+            nodes = np.cos(np.pi * (j + 0.5) / degree)
+            values = self._phi_at(center + halfwidth * nodes, dt).reshape(degree, 24)
+            kernel = np.cos(np.pi * np.outer(j, j + 0.5) / degree)  # (k, j)
+            coeffs = (2.0 / degree) * kernel @ values
+            coeffs[0] *= 0.5
+            rel = np.abs(coeffs) / np.maximum(np.max(np.abs(coeffs), axis=0), 1e-300)
+            if np.max(rel[-(degree // 4):]) < _CHEB_TOL:
+                # Converged to round-off well before the top: keep the terms
+                # above the round-off plateau only (fewer Clenshaw steps).
+                keep = int(np.max(np.flatnonzero(np.max(rel, axis=1) > _CHEB_KEEP))) + 1
+                return (center, halfwidth, coeffs[: max(keep, 2)].copy())
+        raise ModelError(
+            f"closed-form transition: no Chebyshev table in lam for dt = {dt} s on "
+            f"[{center - halfwidth}, {center + halfwidth}] N m s; use mode='direct'"
+        )
+
+    def matrices(self, lam, dt) -> np.ndarray:
+        """``Phi(lam; dt)`` for each ``lam``.
+
+        Parameters
+        ----------
+        lam : float or array_like, shape (K,)
+            Effective axial momentum, N m s.
+        dt : float
+            Step, s.
+
+        Returns
+        -------
+        ndarray, shape (K, 4, 6)
+            Rows ``p, q, psi, phi`` at the step end; columns ``p, q, psi,
+            phi, M1, M2`` at its start.
+        """
+        lam = np.atleast_1d(np.asarray(lam, dtype=float))
+        if self.mode == "direct":
+            return self._phi_at(lam, dt)
+        key = _dt_key(dt)
+        table = self.tables.lookup(key)
+        if table is None:
+            table = self.tables.put(key, self._build(key, self.center, self.halfwidth))
+        center, halfwidth, coeffs = table
+        if halfwidth == 0.0:
+            return np.broadcast_to(coeffs.reshape(4, 6), (lam.size, 4, 6))
+        x = (lam - center) / halfwidth
+        if np.any(np.abs(x) > 1.0):
+            mid = float(np.mean(lam))
+            half = max(halfwidth, 1.5 * float(np.max(np.abs(lam - mid))))
+            self.rebuilds += 1
+            table = self.tables.put(key, self._build(key, mid, half))
+            center, halfwidth, coeffs = table
+            x = (lam - center) / halfwidth
+        # Clenshaw recursion for all 24 entries at once: (K, 24).
+        b1 = np.zeros((lam.size, 24))
+        b2 = np.zeros((lam.size, 24))
+        x2 = 2.0 * x[:, None]
+        for c in coeffs[:0:-1]:
+            b1, b2 = x2 * b1 - b2 + c, b1
+        out = x[:, None] * b1 - b2 + coeffs[0]
+        return out.reshape(lam.size, 4, 6)
+
+    def propagate(self, x4, torque, lam, dt) -> np.ndarray:
+        """Propagate attitude blocks over ``dt``.
+
+        Parameters
+        ----------
+        x4 : ndarray, shape (K, 4)
+            ``p, q, psi, phi`` at the step start.
+        torque : ndarray, shape (K, 2)
+            ``M1, M2``, N m.
+        lam : float or ndarray, shape (K,)
+            N m s.
+        dt : float
+            s.
+
+        Returns
+        -------
+        ndarray, shape (K, 4)
+        """
+        if self.mode == "direct":
+            return closed_form_attitude(x4, torque, lam, self.body5, self.r0, dt)
+        phi = self.matrices(np.broadcast_to(lam, (x4.shape[0],)), dt)
+        return np.einsum("kij,kj->ki", phi[:, :, :4], x4) + np.einsum("kij,kj->ki", phi[:, :, 4:], torque)
+
+
+# ---------------------------------------------------------------------------
+# Measurement model
+# ---------------------------------------------------------------------------
+
+
+class MeasurementModel:
+    r"""Linear measurements ``z = H(t) x + v`` of the fused columns.
+
+    Parameters
+    ----------
+    problem : EstimationProblem
+        State layout, noise sigmas, ``r0`` and ``theta0``.
+
+    Attributes
+    ----------
+    columns : tuple of str
+        The fused columns for this layout: ``gyro_p, gyro_q, att_psi,
+        att_phi`` and, with the velocity state, ``vel_x, vel_y``.
+
+    Notes
+    -----
+    * gyro: ``gyro_p = p + bias_p``, ``gyro_q = q + bias_q`` (bias terms
+      only when estimated), noise ``gyro_noise``;
+    * attitude sensor: ``att_psi = psi``, ``att_phi = phi``, noise
+      ``attitude_noise``;
+    * velocity sensor (inertial): ``vel_x + i vel_y = e^{i theta(t)} u`` with
+      ``theta(t) = theta0 + r0 t`` (MODEL.md: ``w = e^{i theta} u``), noise
+      ``velocity_noise``.
+
+    ``R`` is diagonal: the sensors' noises are independent.
+    """
+
+    def __init__(self, problem: EstimationProblem) -> None:
+        self.problem = problem
+        names = problem.names
+        cols = ["gyro_p", "gyro_q", "att_psi", "att_phi"]
+        if "u_re" in names:
+            cols += ["vel_x", "vel_y"]
+        self.columns = tuple(cols)
+        n = problem.n
+        rows = np.zeros((len(cols), n))
+        rows[0, names.index("p")] = 1.0
+        rows[1, names.index("q")] = 1.0
+        if "bias_p" in names:
+            rows[0, names.index("bias_p")] = 1.0
+            rows[1, names.index("bias_q")] = 1.0
+        rows[2, names.index("psi")] = 1.0
+        rows[3, names.index("phi")] = 1.0
+        self._rows = rows
+        self._var = np.array([problem.noise_sigma(c) ** 2 for c in cols])
+        self._velocity = "u_re" in names
+        if self._velocity:
+            self._iu = (names.index("u_re"), names.index("u_im"))
+        self._cache: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    def pattern_codes(self, available: np.ndarray) -> np.ndarray:
+        """Integer code of each row's set of available columns.
+
+        Parameters
+        ----------
+        available : ndarray of bool, shape (N, len(columns))
+
+        Returns
+        -------
+        ndarray of int, shape (N,)
+            ``sum_j available[:, j] 2^j``.
+        """
+        weights = 1 << np.arange(available.shape[1])
+        return available.astype(np.int64) @ weights
+
+    def matrices(self, code: int, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``H``, ``R`` and the column selection of one sample.
+
+        Parameters
+        ----------
+        code : int
+            Available-column code (:meth:`pattern_codes`).
+        t : float
+            Sample time, s (used by the velocity rows).
+
+        Returns
+        -------
+        H : ndarray, shape (m, n)
+        R : ndarray, shape (m, m)
+        select : ndarray of int, shape (m,)
+            Indices into :attr:`columns` of the m available columns.
+        """
+        hit = self._cache.get(code)
+        if hit is None:
+            select = np.array([j for j in range(len(self.columns)) if code >> j & 1], dtype=int)
+            hit = (self._rows[select].copy(), np.diag(self._var[select]), select)
+            for arr in hit:
+                arr.setflags(write=False)
+            self._cache[code] = hit
+        h, r, select = hit
+        if self._velocity and (code >> 4) & 3:
+            h = h.copy()
+            theta = self.problem.theta0 + self.problem.r0 * t
+            c, s = math.cos(theta), math.sin(theta)
+            iu, iv = self._iu
+            for row, j in enumerate(select):
+                if j == 4:
+                    h[row, iu], h[row, iv] = c, -s
+                elif j == 5:
+                    h[row, iu], h[row, iv] = s, c
+        return h, r, select

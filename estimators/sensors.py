@@ -1,0 +1,330 @@
+r"""Sensors: measurement records, and their synthesis from the truth model.
+
+Sensor models (per sample, independent white Gaussian noise; MODEL.md
+symbols):
+
+* **rate gyro**, at ``gyro_rate``: ``gyro = (p, q, r) + b + n``, with a
+  constant bias ``b`` (``sensors.gyro_bias``) and ``n ~ N(0, gyro_noise^2 I)``;
+* **attitude sensor** (sun sensor, star tracker), at ``attitude_rate``:
+  ``att = (psi, phi) + n``, ``n ~ N(0, attitude_noise^2 I)``;
+* **transverse velocity sensor** (ranging, GNSS), optional, at
+  ``velocity_rate``: ``vel = (v1, v2) + n`` (inertial),
+  ``n ~ N(0, velocity_noise^2 I)``.
+
+Each sensor samples at ``k / rate`` for ``k = 0, 1, ...`` up to the
+scenario's duration; a time where a sensor has no sample holds NaN in
+memory and an empty field in the CSV file, never zero.  Synthetic data come
+from the nonlinear truth model (:func:`spinaxis.truth.integrate`, seed eqs.
+(1), (5), (12)) and a seeded :class:`numpy.random.Generator`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from spinaxis import truth
+from spinaxis.errors import InputFileError
+from spinaxis.model import Body, Loads, Schedule, Segment, State
+from spinaxis.scenario import Scenario
+from spinaxis.scenario_estimation import estimator_section, sensors_section
+
+__all__ = [
+    "REQUIRED_COLUMNS",
+    "VELOCITY_COLUMNS",
+    "MEASUREMENT_COLUMNS",
+    "Measurements",
+    "SyntheticRun",
+    "sample_times",
+    "synthesize",
+    "disperse",
+]
+
+#: Columns every measurement file has, in file order.
+REQUIRED_COLUMNS = ("t", "gyro_p", "gyro_q", "gyro_r", "att_psi", "att_phi")
+#: Optional columns of the transverse velocity sensor (inertial v1, v2).
+VELOCITY_COLUMNS = ("vel_x", "vel_y")
+#: Every known column, in file order.
+MEASUREMENT_COLUMNS = REQUIRED_COLUMNS + VELOCITY_COLUMNS
+
+#: Sample times of different sensors closer than this (s) are one row.
+MERGE_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class Measurements:
+    """Time-tagged sensor samples; NaN marks a missing sample.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Sample times, s, finite and strictly increasing.
+    data : dict of str to array_like, shape (N,)
+        One array per measurement column (``gyro_p, gyro_q, gyro_r`` rad/s,
+        ``att_psi, att_phi`` rad, optionally ``vel_x, vel_y`` m/s); NaN
+        where the sensor has no sample at that time.  ``gyro_*`` and
+        ``att_*`` are required, the velocity columns optional.
+    source : str, default "<measurements>"
+        Where the data came from (file name), used in error messages.
+
+    Raises
+    ------
+    spinaxis.errors.InputFileError
+        If a column is missing or unknown, lengths differ, a value is
+        infinite, or the times are not strictly increasing.
+    """
+
+    t: np.ndarray
+    data: dict[str, np.ndarray]
+    source: str = "<measurements>"
+
+    def __post_init__(self) -> None:
+        t = np.array(self.t, dtype=float).reshape(-1)
+        data = {}
+        unknown = [c for c in self.data if c not in MEASUREMENT_COLUMNS[1:]]
+        if unknown:
+            raise InputFileError(self.source, None, None, f"unknown measurement column {unknown[0]!r}")
+        for name in REQUIRED_COLUMNS[1:]:
+            if name not in self.data:
+                raise InputFileError(self.source, None, None, f"missing column {name!r}")
+        for name in MEASUREMENT_COLUMNS[1:]:
+            if name not in self.data:
+                continue
+            values = np.array(self.data[name], dtype=float).reshape(-1)
+            if values.shape != t.shape:
+                raise InputFileError(
+                    self.source, None, None, f"column {name!r} has {values.size} values for {t.size} times"
+                )
+            if np.isinf(values).any():
+                raise InputFileError(self.source, None, None, f"column {name!r} holds an infinite value")
+            values.setflags(write=False)
+            data[name] = values
+        if not np.all(np.isfinite(t)):
+            raise InputFileError(self.source, None, None, "t: every time must be finite")
+        if t.size > 1 and not np.all(np.diff(t) > 0.0):
+            k = int(np.flatnonzero(np.diff(t) <= 0.0)[0]) + 1
+            raise InputFileError(
+                self.source, None, None,
+                f"t: times must increase strictly (sample {k} at t = {t[k]!r} s follows t = {t[k - 1]!r} s)",
+            )
+        t.setflags(write=False)
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "data", data)
+
+    def __len__(self) -> int:
+        return int(self.t.size)
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        """Measurement columns present, in file order (without ``t``)."""
+        return tuple(c for c in MEASUREMENT_COLUMNS[1:] if c in self.data)
+
+    def column(self, name: str) -> np.ndarray:
+        """Samples of one column, NaN where missing; all-NaN if absent."""
+        if name in self.data:
+            return self.data[name]
+        if name in VELOCITY_COLUMNS:
+            return np.full(self.t.shape, np.nan)
+        raise KeyError(f"unknown measurement column {name!r}")
+
+    def matrix(self, names) -> np.ndarray:
+        """Columns ``names`` side by side, ndarray of shape (N, len(names))."""
+        return np.stack([self.column(n) for n in names], axis=-1) if len(self) else np.zeros((0, len(names)))
+
+    def count(self, name: str) -> int:
+        """Number of samples (non-missing values) of a column."""
+        return int(np.count_nonzero(np.isfinite(self.column(name))))
+
+
+@dataclass(frozen=True)
+class SyntheticRun:
+    """Synthetic measurements with the truth they were drawn from.
+
+    Attributes
+    ----------
+    measurements : Measurements
+        The noisy samples.
+    truth : ndarray, shape (N, 12)
+        Truth-model state ``p, q, r, psi, phi, theta, v1, v2, v3, x1, x2,
+        x3`` at ``measurements.t``.
+    scenario : spinaxis.scenario.Scenario
+        The truth scenario (loads, body, initial state).
+    bias : ndarray, shape (3,)
+        The true gyro bias on ``p, q, r``, rad/s.
+    """
+
+    measurements: Measurements
+    truth: np.ndarray
+    scenario: Scenario
+    bias: np.ndarray
+
+
+def sample_times(duration: float, rate: float) -> np.ndarray:
+    """Sample times ``k / rate``, ``k = 0, 1, ...``, up to ``duration``.
+
+    Parameters
+    ----------
+    duration : float
+        Last admissible time, s.
+    rate : float
+        Sample rate, Hz (> 0).
+
+    Returns
+    -------
+    ndarray, shape (K,)
+        ``k / rate`` (each correctly rounded, so equal rational times of
+        different sensors are equal floats).
+    """
+    count = int(math.floor(duration * rate * (1.0 + 1e-12) + 1e-9)) + 1
+    return np.arange(count) / rate
+
+
+def _merge(times: list[np.ndarray]) -> np.ndarray:
+    merged = np.unique(np.concatenate(times))
+    if merged.size > 1:
+        keep = np.concatenate(([True], np.diff(merged) > MERGE_TOLERANCE))
+        merged = merged[keep]
+    return merged
+
+
+def _rows_of(sample: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """Index in ``grid`` of each sample time (nearest, within MERGE_TOLERANCE)."""
+    idx = np.clip(np.searchsorted(grid, sample - MERGE_TOLERANCE), 0, grid.size - 1)
+    return idx
+
+
+def synthesize(scenario: Scenario, *, seed: int | None = None, rng: np.random.Generator | None = None,
+               duration: float | None = None) -> SyntheticRun:
+    """Synthetic sensor samples of a scenario, from the nonlinear truth model.
+
+    Parameters
+    ----------
+    scenario : spinaxis.scenario.Scenario
+        The truth: body, loads, initial state, duration and ``[sensors]``
+        (rates, noise sigmas, true gyro bias).
+    seed : int, optional
+        Seed of a fresh :func:`numpy.random.default_rng`; ignored if ``rng``
+        is given.
+    rng : numpy.random.Generator, optional
+        Random generator to draw the noise from.
+    duration : float, optional
+        Last sample time, s (default ``scenario.duration``).
+
+    Returns
+    -------
+    SyntheticRun
+
+    Notes
+    -----
+    The truth is :func:`spinaxis.truth.integrate` (DOP853, rtol 1e-10,
+    atol 1e-12) at the union of all sample times.  Noise is drawn in a fixed
+    order (gyro (Kg, 3), attitude (Ka, 2), velocity (Kv, 2) standard
+    normals), so one seed always gives the same file.
+    """
+    if rng is None:
+        rng = np.random.default_rng(seed)
+    sens = sensors_section(scenario)
+    end = scenario.duration if duration is None else float(duration)
+    t_gyro = sample_times(end, sens.gyro_rate)
+    t_att = sample_times(end, sens.attitude_rate)
+    parts = [t_gyro, t_att]
+    t_vel = sample_times(end, sens.velocity_rate) if sens.velocity_rate > 0.0 else None
+    if t_vel is not None:
+        parts.append(t_vel)
+    grid = _merge(parts)
+    # Integrate only up to the last sample (the truth model runs whole segments).
+    schedule = [(a, min(b, grid[-1]), load) for a, b, load in scenario.schedule().kernel() if a < grid[-1]]
+    if not schedule:
+        schedule = [scenario.schedule().kernel()[0]]
+    states = truth.integrate(scenario.initial.as_tuple(), scenario.body.as_tuple(), schedule, grid)
+    bias = np.asarray(sens.gyro_bias, dtype=float)
+    n = grid.size
+    data: dict[str, np.ndarray] = {}
+    gyro = np.full((n, 3), np.nan)
+    rows = _rows_of(t_gyro, grid)
+    gyro[rows] = states[rows, 0:3] + bias + sens.gyro_noise * rng.standard_normal((rows.size, 3))
+    att = np.full((n, 2), np.nan)
+    rows = _rows_of(t_att, grid)
+    att[rows] = states[rows, 3:5] + sens.attitude_noise * rng.standard_normal((rows.size, 2))
+    for j, name in enumerate(("gyro_p", "gyro_q", "gyro_r")):
+        data[name] = gyro[:, j]
+    data["att_psi"], data["att_phi"] = att[:, 0], att[:, 1]
+    if t_vel is not None:
+        vel = np.full((n, 2), np.nan)
+        rows = _rows_of(t_vel, grid)
+        vel[rows] = states[rows, 6:8] + sens.velocity_noise * rng.standard_normal((rows.size, 2))
+        data["vel_x"], data["vel_y"] = vel[:, 0], vel[:, 1]
+    meas = Measurements(grid, data, source="<synthetic>")
+    return SyntheticRun(meas, states, scenario, bias)
+
+
+def disperse(scenario: Scenario, *, seed: int | None = None, rng: np.random.Generator | None = None) -> Scenario:
+    """A truth scenario drawn from the estimator's prior around ``scenario``.
+
+    Parameters
+    ----------
+    scenario : spinaxis.scenario.Scenario
+        The prior: its state, loads and body are the prior mean, its
+        ``[estimator]`` sigmas the spread.
+    seed : int, optional
+        Seed of a fresh :func:`numpy.random.default_rng`; ignored if ``rng``
+        is given.
+    rng : numpy.random.Generator, optional
+        Random generator.
+
+    Returns
+    -------
+    spinaxis.scenario.Scenario
+        The same scenario with ``p, q += rate_sigma N(0, 1)``,
+        ``psi, phi += angle_sigma N(0, 1)``, the same offset
+        ``torque_sigma N(0, 1)`` added to ``M1, M2`` of every segment,
+        ``rotor_momentum += lam_sigma N(0, 1)`` (so ``lam`` moves by the
+        same amount), a gyro bias on ``p, q`` of ``bias_sigma N(0, 1)``
+        (in ``[sensors].gyro_bias``) and, with the velocity state, the
+        inertial ``v1, v2 += velocity_sigma N(0, 1)``.
+
+    Notes
+    -----
+    Eleven standard normals are always drawn in that order, whatever the
+    sigmas, so a seed gives the same truth for any filter setting.  Drawing
+    the truth from the prior is what makes the NEES of a consistent filter
+    chi-square distributed (Bar-Shalom, Li & Kirubarajan, *Estimation with
+    Applications to Tracking and Navigation*, 2001, sec. 5.4).
+    """
+    if rng is None:
+        rng = np.random.default_rng(seed)
+    est = estimator_section(scenario)
+    draw = rng.standard_normal(11)
+    rates = list(scenario.initial.rates)
+    angles = list(scenario.initial.angles)
+    rates[0] += est.rate_sigma * draw[0]
+    rates[1] += est.rate_sigma * draw[1]
+    angles[0] += est.angle_sigma * draw[2]
+    angles[1] += est.angle_sigma * draw[3]
+    offset = est.torque_sigma * draw[4:6]
+    body = scenario.body
+    new_body = Body(body.inertia, body.rotor_momentum + est.lam_sigma * draw[6], body.mass, body.charge)
+    sens = sensors_section(scenario)
+    gyro_bias = list(sens.gyro_bias)
+    gyro_bias[0] += est.bias_sigma * draw[7]
+    gyro_bias[1] += est.bias_sigma * draw[8]
+    velocity = list(scenario.initial.velocity)
+    if est.velocity:
+        velocity[0] += est.velocity_sigma * draw[9]
+        velocity[1] += est.velocity_sigma * draw[10]
+
+    def shifted(loads: Loads) -> Loads:
+        m1, m2, m3 = loads.torque
+        return Loads((m1 + offset[0], m2 + offset[1], m3), loads.force)
+
+    if isinstance(scenario.loads, Schedule):
+        loads: Any = Schedule(Segment(s.t_start, s.t_end, shifted(s.loads)) for s in scenario.loads)
+    else:
+        loads = shifted(scenario.loads)
+    initial = State(tuple(rates), tuple(angles), tuple(velocity), scenario.initial.position)
+    raw = dict(scenario.raw)
+    raw["sensors"] = {**sens.model_dump(), "gyro_bias": gyro_bias}
+    return Scenario(new_body, loads, initial, scenario.duration, scenario.steps, raw=raw)

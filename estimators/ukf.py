@@ -1,0 +1,292 @@
+r"""Unscented Kalman filter with the closed form as its process function.
+
+The filter is :class:`filterpy.kalman.UnscentedKalmanFilter` with
+:class:`filterpy.kalman.MerweScaledSigmaPoints`.  Its process function
+``fx`` propagates all ``2n + 1`` sigma points over a step at once with the
+closed form (MODEL.md eqs. (3), (6)-(11); see
+:class:`~spinaxis.estimators.models.ClosedFormTransition`), so ``lam`` can
+be estimated jointly with the state and the disturbance torques: ``lam``
+enters the closed form nonlinearly, through ``a1, a2`` and ``Omega``.
+
+* **Predict**: sigma points ``X_i`` of ``(x, P)``; ``Y_i = fx(X_i)``;
+  ``x^- = sum Wm_i Y_i``, ``P^- = sum Wc_i (Y_i - x^-)(Y_i - x^-)^T + Q``
+  (filterpy's unscented transform), symmetrised.  The cross covariance
+  ``sum Wc_i (X_i - x)(Y_i - x^-)^T`` is kept for the smoother.
+* **Update**: filterpy's unscented update with the (linear) measurement
+  function ``h(x) = H x``, then the covariance is recomputed in the Joseph
+  form ``P = (I - K H) P^- (I - K H)^T + K R K^T``, equal to filterpy's
+  ``P^- - K S K^T`` for a linear ``h`` but positive semi-definite for any
+  rounding of ``K``, and symmetrised.  NIS ``y^T S^-1 y`` is logged.
+
+The default sigma-point parameters ``alpha = 1, beta = 2, kappa = 0`` give
+all-positive covariance weights (``Wc_0 = 2``, ``Wc_i = 1/(2n)``), so ``P^-``
+is a positive combination of outer products plus ``Q``.
+
+References
+----------
+S. J. Julier and J. K. Uhlmann, "Unscented filtering and nonlinear
+estimation", Proc. IEEE 92(3), 2004.  R. van der Merwe, *Sigma-Point Kalman
+Filters for Probabilistic Inference in Dynamic State-Space Models*, PhD
+thesis, OGI, 2004 (scaled sigma points).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any, Callable
+
+import numpy as np
+from filterpy.kalman import MerweScaledSigmaPoints
+from filterpy.kalman import UnscentedKalmanFilter as _FilterpyUKF
+
+from .base import SpinFilter
+from .models import ClosedFormTransition, EstimationProblem, LinearProcessModel
+from .result import Estimate
+from .sensors import Measurements
+
+__all__ = ["UnscentedEstimator", "VectorisedUKF", "LAM_TABLE_SIGMAS"]
+
+#: Half width of the lam table, in prior sigmas of lam.
+LAM_TABLE_SIGMAS = 10.0
+
+
+class VectorisedUKF(_FilterpyUKF):
+    """filterpy's UKF with a process function applied to all sigma points at once.
+
+    ``fx(sigmas, dt, **fx_args)`` takes the (2n+1, n) array of sigma points
+    and returns the propagated array; filterpy itself calls ``fx`` once per
+    sigma point.  Everything else is filterpy's.
+
+    Attributes
+    ----------
+    sigmas_x : ndarray, shape (2n+1, n)
+        Sigma points of the last prediction, before propagation.
+    sigmas_y : ndarray, shape (2n+1, n)
+        The same points after ``fx`` (filterpy's ``sigmas_f`` is redrawn
+        from the prior at the end of ``predict``).
+    """
+
+    def compute_process_sigmas(self, dt, fx=None, **fx_args):
+        """Sigma points of ``(x, P)`` propagated by one vectorised ``fx`` call.
+
+        Parameters
+        ----------
+        dt : float
+            Step, s.
+        fx : callable, optional
+            ``fx(sigmas, dt, **fx_args) -> sigmas``; default ``self.fx``.
+        **fx_args
+            Passed to ``fx``.
+        """
+        if fx is None:
+            fx = self.fx
+        self.sigmas_x = self.points_fn.sigma_points(self.x, self.P)
+        self.sigmas_y = fx(self.sigmas_x, dt, **fx_args)
+        self.sigmas_f = self.sigmas_y.copy()
+
+
+def _linear_hx(x: np.ndarray, H: np.ndarray) -> np.ndarray:
+    return H @ x
+
+
+class UnscentedEstimator(SpinFilter):
+    r"""Unscented Kalman filter of attitude, disturbance torques and ``lam``.
+
+    Parameters
+    ----------
+    scenario : spinaxis.scenario.Scenario
+        Prior mean (``[initial]``, ``[loads].torque``, ``lam`` from
+        ``[body]``/``[charge]``), ``[sensors]`` noise and ``[estimator]``
+        sigmas; ``lam`` is estimated when ``lam_sigma > 0``.
+    mode : {"table", "direct"}, default "table"
+        How ``fx`` evaluates the closed form (see
+        :class:`~spinaxis.estimators.models.ClosedFormTransition`).
+    fx : callable, optional
+        Replace the process function: ``fx(sigmas, dt, t0=..., t1=...)``
+        on the (2n+1, n) sigma points.  For comparisons (the benchmark's
+        ``solve_ivp`` process function).
+    alpha, beta, kappa : float, default 1.0, 2.0, 0.0
+        :class:`filterpy.kalman.MerweScaledSigmaPoints` parameters.
+    **options
+        Overrides of ``[estimator]`` keys (``lam_sigma=50.0``, ...).
+
+    Attributes
+    ----------
+    problem : EstimationProblem
+        Everything taken from the scenario.
+    transition : ClosedFormTransition
+        The closed-form attitude transition, tabulated in ``lam`` per dt.
+    filter : VectorisedUKF
+        The filterpy filter.  ``x`` (shape (n,)) and ``P`` (shape (n, n))
+        are the estimate and its covariance; ``x_prior``, ``P_prior`` the
+        last prediction; ``sigmas_f`` (shape (2n+1, n)) the prior sigma
+        points; ``y`` (shape (m,)), ``S``, ``SI`` (shape (m, m)) and ``K``
+        (shape (n, m)) the last innovation, its covariance and inverse, and
+        the gain; ``Wm``, ``Wc`` (shape (2n+1,)) the weights.
+    names : tuple of str
+        ``p, q`` (rad/s), ``psi, phi`` (rad), ``M1, M2`` (N m), optionally
+        ``lam`` (N m s) and ``bias_p, bias_q`` (rad/s).
+    t : float
+        Time of ``filter.x``, s.
+
+    Notes
+    -----
+    The process noise (``torque_walk > 0``) is the kf's exact ``Q`` at the
+    prior ``lam``, with no noise on ``lam`` itself.
+    """
+
+    kind = "ukf"
+
+    def __init__(self, scenario: Any, *, mode: str = "table", fx: Callable | None = None,
+                 alpha: float = 1.0, beta: float = 2.0, kappa: float = 0.0, **options: Any) -> None:
+        problem = EstimationProblem.from_scenario(scenario, filter="ukf", **options)
+        super().__init__(problem)
+        names = problem.names
+        self._i_torque = [names.index(m) for m in ("M1", "M2") if m in names]
+        self._i_lam = names.index("lam") if "lam" in names else None
+        lam0 = problem.body5[3]
+        half = LAM_TABLE_SIGMAS * problem.estimator.lam_sigma if self._i_lam is not None else 0.0
+        self.transition = ClosedFormTransition(problem.body5, problem.r0, lam0, half, mode=mode)
+        self._noise = None
+        if problem.estimator.torque_walk > 0.0 and self._i_torque:
+            reduced = tuple(n for n in names if n != "lam")
+            keep = [names.index(n) for n in reduced]
+            sub = dataclasses.replace(problem, names=reduced, x0=problem.x0[keep],
+                                      P0=problem.P0[np.ix_(keep, keep)])
+            self._noise = (LinearProcessModel(sub), keep)
+        n = problem.n
+        points = MerweScaledSigmaPoints(n, alpha=alpha, beta=beta, kappa=kappa)
+        ukf = VectorisedUKF(dim_x=n, dim_z=len(self.columns), dt=1.0, hx=_linear_hx,
+                            fx=self.process if fx is None else fx, points=points)
+        ukf.x = problem.x0.copy()
+        ukf.P = problem.P0.copy()
+        ukf.Q = np.zeros((n, n))
+        ukf.x_prior, ukf.P_prior = ukf.x.copy(), ukf.P.copy()
+        self.filter = ukf
+        self._eye = np.eye(n)
+
+    def _fixed(self) -> dict[str, float]:
+        return {} if self._i_lam is not None else {"lam": float(self.problem.body5[3])}
+
+    def process(self, sigmas: np.ndarray, dt: float, t0: float, t1: float) -> np.ndarray:
+        """The process function ``fx``: sigma points from ``t0`` to ``t1``.
+
+        Parameters
+        ----------
+        sigmas : ndarray, shape (K, n)
+            States at ``t0``.
+        dt : float
+            ``t1 - t0``, s (filterpy's argument; the pieces come from
+            ``t0, t1``).
+        t0, t1 : float
+            Step start and end, s.
+
+        Returns
+        -------
+        ndarray, shape (K, n)
+            States at ``t1``: ``p, q, psi, phi`` by the closed form, the
+            torques shifted by the prior mean's jumps at segment boundaries,
+            ``lam`` and biases unchanged.
+        """
+        problem = self.problem
+        out = np.array(sigmas, dtype=float, copy=True)
+        prev = problem.segment_of(t0)
+        for piece_dt, seg in problem.pieces(t0, t1):
+            if self._i_torque:
+                if seg != prev:
+                    out[:, self._i_torque] += problem.torque_prior(seg) - problem.torque_prior(prev)
+                torque = out[:, self._i_torque]
+            else:
+                torque = np.broadcast_to(problem.torque_prior(seg), (out.shape[0], 2))
+            lam = out[:, self._i_lam] if self._i_lam is not None else problem.body5[3]
+            out[:, :4] = self.transition.propagate(out[:, :4], torque, lam, piece_dt)
+            prev = seg
+        return out
+
+    def _q(self, t0: float, t1: float) -> np.ndarray:
+        if self._noise is None:
+            return self.filter.Q
+        model, keep = self._noise
+        _f, _c, q_sub = model.step(t0, t1)
+        q = np.zeros((self.problem.n, self.problem.n))
+        q[np.ix_(keep, keep)] = q_sub
+        return q
+
+    def _predict(self, t0: float, t1: float) -> np.ndarray:
+        ukf = self.filter
+        x_post = ukf.x.copy()
+        ukf.Q = self._q(t0, t1)
+        ukf.predict(dt=t1 - t0, t0=t0, t1=t1)
+        p = ukf.P
+        ukf.P = 0.5 * (p + p.T)
+        ukf.P_prior = ukf.P.copy()
+        # Cross covariance Cov(x_post, x_prior) of the sigma points (smoother).
+        dx = ukf.sigmas_x - x_post
+        dy = ukf.sigmas_y - ukf.x
+        return (dx * ukf.Wc[:, None]).T @ dy
+
+    def _update(self, zrow: np.ndarray, code: int, t: float) -> tuple[float, int]:
+        ukf = self.filter
+        h, r, select = self.measurement.matrices(code, t)
+        p_prior = ukf.P
+        ukf.update(zrow[select], R=r, H=h)
+        i_kh = self._eye - ukf.K @ h
+        p = i_kh @ p_prior @ i_kh.T + ukf.K @ r @ ukf.K.T
+        ukf.P = 0.5 * (p + p.T)
+        ukf.P_post = ukf.P.copy()
+        y = ukf.y
+        return float(y @ ukf.SI @ y), select.size
+
+    def run(self, measurements: Measurements) -> Estimate:
+        """Filter a whole measurement record, from the prior at t = 0.
+
+        Parameters
+        ----------
+        measurements : Measurements
+            Samples at times >= 0 (strictly increasing), within the load
+            schedule.
+
+        Returns
+        -------
+        Estimate
+            One row per sample time; ``lam`` is in ``fixed`` when it is not
+            estimated.
+
+        Raises
+        ------
+        spinaxis.errors.InputFileError
+            If a time is before the filter's current time or after the load
+            schedule.
+        """
+        run = self._prepare(measurements)
+        ukf = self.filter
+        t_prev = self.t
+        start = time.perf_counter()
+        for k in range(run.t.size):
+            tk = float(run.t[k])
+            if tk > t_prev:
+                run.cross[k] = self._predict(t_prev, tk)
+                t_prev = tk
+            else:
+                # No prediction before this update: draw its sigma points here.
+                ukf.sigmas_f = ukf.points_fn.sigma_points(ukf.x, ukf.P)
+            run.x_prior[k] = ukf.x
+            run.P_prior[k] = ukf.P
+            code = int(run.codes[k])
+            if code:
+                run.nis[k], run.nis_dof[k] = self._update(run.z[k], code, tk)
+            run.x[k] = ukf.x
+            run.P[k] = ukf.P
+        wall = time.perf_counter() - start
+        self.t = t_prev
+        info = {
+            "wall_time_s": wall,
+            "steps_per_s": run.t.size / wall if wall > 0 else float("inf"),
+            "mode": self.transition.mode,
+            "tables": len(self.transition.tables),
+            "table_rebuilds": self.transition.rebuilds,
+            "ignored_columns": [c for c in measurements.columns if c not in self.columns],
+        }
+        return self._estimate(run, info)
+
