@@ -127,6 +127,17 @@ def test_the_same_seed_gives_the_same_cases_and_another_seed_does_not() -> None:
     assert a.stats["vpe"]["mean"] != c.stats["vpe"]["mean"]
 
 
+def test_threads_do_not_change_the_result() -> None:
+    sc = loads_scenario(RICH)
+    one = mc.run(sc, cases=5000, seed=8, chunk_cases=512, threads=1, keep_inputs=True)
+    three = mc.run(sc, cases=5000, seed=8, chunk_cases=512, threads=3, keep_inputs=True)
+    assert one.executor == "local" and three.executor == "local, 3 threads"
+    assert one.stats == three.stats
+    for name in one.deltas:
+        np.testing.assert_array_equal(one.deltas[name], three.deltas[name])
+    assert mc.default_threads() >= 1
+
+
 def test_chunk_streams_are_the_spawned_children_of_the_seed() -> None:
     plan = mc.make_plan(loads_scenario(RICH), cases=3000, seed=9, chunk_cases=1000)
     children = np.random.SeedSequence(9).spawn(plan.n_chunks)

@@ -107,6 +107,10 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
         help="run on an existing dask.distributed scheduler, e.g. tcp://host:8786",
     )
     where.add_argument("--workers", metavar="W", help="run on a local Dask cluster of W worker processes")
+    where.add_argument(
+        "--threads", metavar="T",
+        help="threads of the in-process run (default: one per available CPU)",
+    )
     parser.add_argument(
         "--verify", metavar="K", default="0",
         help="re-run K random cases on the nonlinear truth model and report the largest "
@@ -149,6 +153,7 @@ def _run(args: argparse.Namespace) -> int:
     seed = _integer(args.seed, "--seed", 0)
     verify = _integer(args.verify, "--verify", 0)
     workers = _integer(args.workers, "--workers", 1)
+    threads = _integer(args.threads, "--threads", 1)
     scenario = _scenario_from(args.scenario)
     base_dir = Path(args.scenario).resolve().parent if args.scenario else None
     bar = ProgressBar(sys.stderr) if not args.quiet and sys.stderr.isatty() else None
@@ -163,6 +168,7 @@ def _run(args: argparse.Namespace) -> int:
             progress=bar,
             scheduler=args.scheduler,
             workers=workers,
+            threads=threads,
             base_dir=base_dir,
         )
     finally:
@@ -196,6 +202,7 @@ COMMAND = Command(
         "  spinaxis montecarlo --cases 1000000 --seed 1 --out stats.json\n"
         "  spinaxis montecarlo burn.toml --samples samples.npz --plot mc.png --verify 20\n"
         "  spinaxis montecarlo burn.toml --profile profile.csv --workers 2\n"
+        "  spinaxis montecarlo burn.toml --threads 1      # in this process, one thread\n"
         "  spinaxis montecarlo burn.toml --scheduler tcp://10.0.0.5:8786 --quiet\n"
     ),
     add_arguments=_arguments,

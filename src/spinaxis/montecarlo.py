@@ -67,6 +67,8 @@ __all__ = [
     "Dispersion",
     "Plan",
     "ChunkResult",
+    "LocalExecutor",
+    "default_threads",
     "MonteCarloResult",
     "Profile",
     "read_profile",
@@ -513,7 +515,9 @@ def make_plan(
 
 def _draw(rng: np.random.Generator, d: Dispersion, n: int) -> np.ndarray:
     if d.kind == "normal":
-        return d.sigma * rng.standard_normal(n)
+        x = rng.standard_normal(n)
+        x *= d.sigma
+        return x
     return rng.uniform(d.low, d.high, n)
 
 
@@ -878,13 +882,34 @@ def _case_scalars(plan: Plan, index: int, deltas: dict[str, np.ndarray] | None =
 # ---------------------------------------------------------------------------
 
 
-class LocalExecutor:
-    """Runs tasks one after the other in this process (the default)."""
+def default_threads() -> int:
+    """Threads of an in-process run by default: the CPUs this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
 
-    description = "local"
+
+class LocalExecutor:
+    """Runs tasks in this process, on ``threads`` threads (the default executor).
+
+    numpy releases the GIL inside its array operations, so chunks of the
+    closed form evaluated on several threads run in parallel.  Results do not
+    depend on the number of threads: every chunk has its own random stream
+    and its own slot in the output.
+
+    Parameters
+    ----------
+    threads : int, default 1
+        Number of threads; 1 runs the tasks one after the other.
+    """
+
+    def __init__(self, threads: int = 1) -> None:
+        self.threads = _check_int(threads, "threads", 1)
+        self.description = "local" if self.threads == 1 else f"local, {self.threads} threads"
 
     def map(self, func: Callable[..., Any], items: Sequence[tuple]) -> Iterable[tuple[int, Any]]:
-        """Yield ``(position, func(*item))`` for each item, in order.
+        """Yield ``(position, func(*item))`` for each item as it finishes.
 
         Parameters
         ----------
@@ -893,8 +918,27 @@ class LocalExecutor:
         items : sequence of tuple
             Positional arguments of each call.
         """
-        for k, item in enumerate(items):
-            yield k, func(*item)
+        if self.threads == 1 or len(items) < 2:
+            for k, item in enumerate(items):
+                yield k, func(*item)
+            return
+        from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+
+        with ThreadPoolExecutor(max_workers=min(self.threads, len(items))) as pool:
+            # At most two tasks per thread in flight, so memory stays bounded.
+            queue = list(enumerate(items))[::-1]
+            running: dict[Any, int] = {}
+            try:
+                while queue or running:
+                    while queue and len(running) < 2 * self.threads:
+                        k, item = queue.pop()
+                        running[pool.submit(func, *item)] = k
+                    finished, _ = wait(running, return_when=FIRST_COMPLETED)
+                    for future in finished:
+                        yield running.pop(future), future.result()
+            finally:
+                for future in running:
+                    future.cancel()
 
 
 def run_plan(
@@ -917,7 +961,7 @@ def run_plan(
         ``progress("cases", done, total)`` after each chunk.
     executor : object, optional
         Has ``map(func, items)`` yielding ``(position, result)`` as tasks
-        finish (:class:`LocalExecutor`, the default, or
+        finish (:class:`LocalExecutor`, by default with one thread, or
         :class:`spinaxis.montecarlo_dask.DaskExecutor`).
 
     Returns
@@ -970,6 +1014,7 @@ def run(
     scheduler: str | None = None,
     workers: int | None = None,
     client: Any = None,
+    threads: int | None = None,
     chunk_cases: int = CHUNK_CASES,
     base_dir: str | os.PathLike[str] | None = None,
 ) -> MonteCarloResult:
@@ -1003,6 +1048,9 @@ def run(
         processes for the run (closed afterwards).
     client : distributed.Client, optional
         Use an existing Dask client.
+    threads : int, optional
+        Threads of an in-process run (default :func:`default_threads`, the
+        CPUs available); not combined with a Dask cluster.
     chunk_cases : int, default :data:`CHUNK_CASES`
         Cases per chunk (part of the reproducibility key).
     base_dir : str or path-like, optional
@@ -1029,12 +1077,12 @@ def run(
     ['max', 'mean', 'p50', 'p95', 'p99', 'p9973', 'std']
     """
     verify = _check_int(verify, "verify", 0)
-    given = [name for name, value in (("scheduler", scheduler), ("workers", workers), ("client", client))
-             if value is not None]
+    given = [name for name, value in (("scheduler", scheduler), ("workers", workers), ("client", client),
+                                      ("threads", threads)) if value is not None]
     if len(given) > 1:
-        raise ModelError(f"give at most one of scheduler, workers and client, got {', '.join(given)}")
+        raise ModelError(f"give at most one of scheduler, workers, client and threads, got {', '.join(given)}")
     plan = make_plan(scenario, cases=cases, seed=seed, profile=profile, chunk_cases=chunk_cases, base_dir=base_dir)
-    if given:
+    if given and given != ["threads"]:
         from . import montecarlo_dask
 
         with montecarlo_dask.executor(scheduler=scheduler, workers=workers, client=client) as ex:
@@ -1042,9 +1090,10 @@ def run(
             if verify:
                 result.verify = verify_cases(result, verify, progress=progress, executor=ex)
     else:
-        result = run_plan(plan, keep_inputs=keep_inputs, progress=progress)
+        ex = LocalExecutor(default_threads() if threads is None else threads)
+        result = run_plan(plan, keep_inputs=keep_inputs, progress=progress, executor=ex)
         if verify:
-            result.verify = verify_cases(result, verify, progress=progress)
+            result.verify = verify_cases(result, verify, progress=progress, executor=ex)
     if result.unstable:
         warnings.warn(
             UnstableSpinWarning(

@@ -26,7 +26,7 @@ from typing import Any
 
 from .errors import SpinaxisError
 
-__all__ = ["DaskExecutor", "executor", "CONNECT_TIMEOUT_S"]
+__all__ = ["DaskExecutor", "executor", "local_cluster", "worker_environment", "CONNECT_TIMEOUT_S"]
 
 #: Seconds to wait for an external scheduler before giving up.
 CONNECT_TIMEOUT_S = 10.0
@@ -80,6 +80,52 @@ class DaskExecutor:
                 self.client.cancel(pending)
 
 
+def worker_environment() -> dict[str, Any]:
+    """Environment of the LocalCluster's worker processes.
+
+    Dask's default (``distributed.nanny.pre-spawn-environ``) without
+    ``MALLOC_TRIM_THRESHOLD_``.  Setting that variable turns off glibc's
+    adaptive mmap threshold, so every numpy temporary above 128 kB of a
+    closed-form chunk is mapped and unmapped afresh; measured on this
+    project's 2-core machine, that made each chunk about 2x slower on a worker
+    than in the client process.  The thread limits (``OMP_NUM_THREADS`` ...)
+    are kept.
+
+    Returns
+    -------
+    dict
+        Variable name -> value.
+    """
+    import dask
+
+    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}) or {})
+    environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+    return environ
+
+
+@contextlib.contextmanager
+def local_cluster(workers: int) -> Iterator[Any]:
+    """A :class:`distributed.LocalCluster` of ``workers`` single-threaded
+    worker processes, without dashboard, closed on exit.
+
+    Parameters
+    ----------
+    workers : int
+        Number of worker processes (>= 1).
+
+    Yields
+    ------
+    distributed.LocalCluster
+    """
+    import dask
+    from distributed import LocalCluster
+
+    with dask.config.set({"distributed.nanny.pre-spawn-environ": worker_environment()}):
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+    with cluster:
+        yield cluster
+
+
 @contextlib.contextmanager
 def executor(
     *,
@@ -108,7 +154,7 @@ def executor(
         If ``workers`` is not a positive integer, or the scheduler cannot be
         reached within :data:`CONNECT_TIMEOUT_S`.
     """
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
     if client is not None:
         yield DaskExecutor(client, f"dask client {client.scheduler.address}")
@@ -116,12 +162,7 @@ def executor(
     if workers is not None:
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
             raise SpinaxisError(f"workers: must be an integer >= 1, got {workers!r}")
-        with LocalCluster(
-            n_workers=workers,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-        ) as cluster, Client(cluster) as local_client:
+        with local_cluster(workers) as cluster, Client(cluster) as local_client:
             yield DaskExecutor(local_client, f"LocalCluster({workers} workers)")
         return
     if not isinstance(scheduler, str) or not scheduler:
