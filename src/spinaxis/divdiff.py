@@ -421,25 +421,42 @@ class ExpBasis:
         used = set()
         with np.errstate(all="ignore"):
             for coef, spec in terms:
-                keys = [k for k, _ in spec]
+                keys, residues, spec_pairs = self._spec(spec)
                 used.update(keys)
-                for key, a in zip(keys, self._residues(keys, [m for _, m in spec])):
-                    _accumulate(polys.setdefault(key, []), a if _is_one(coef) else [coef * c for c in a])
-                pairs.update((min(a, b), max(a, b)) for i, a in enumerate(keys) for b in keys[i + 1 :])
-            shape = np.broadcast_shapes(t.shape, *(np.shape(self.nodes[k]) for k in used))
-            shape = np.broadcast_shapes(shape, *(np.shape(c) for c, _ in terms))
+                pairs.update(spec_pairs)
+                one = _is_one(coef)
+                for key, a in residues:
+                    _accumulate(polys.setdefault(key, []), a if one else [coef * c for c in a])
+            shape = np.broadcast_shapes(self._node_shape(), *(np.shape(c) for c, _ in terms))
             total = np.zeros(shape, dtype=complex)
             total += _poly_in_t(polys.pop("0", [0.0]), t)
             for key, acc in polys.items():
                 total += self.phasor(key) * _poly_in_t(acc, t)
-            flag = ~np.isfinite(total)
-            if pairs:
-                flag |= self._horizon() < SEPARATION / self._min_separation(frozenset(pairs))
+            close = self._horizon() < SEPARATION / self._min_separation(frozenset(pairs)) if pairs else False
+            # One reduction detects an overflow anywhere; the mask only then.
+            flag = ~np.isfinite(total) if not np.isfinite(total.sum()) else np.zeros(shape, dtype=bool)
+            flag = flag | close
         if not flag.any():
             return total
-        flat = flag.ravel()
-        total[flag] = self._stable(terms, sorted(used), shape, flat)
+        total = np.array(total)
+        total[flag] = self._stable(terms, sorted(used), shape, flag.ravel())
         return total
+
+    def _spec(self, spec):
+        """Keys, per-node residue coefficients and node pairs of one divided
+        difference, cached per basis."""
+        memo = ("spec", tuple(spec))
+        if memo not in self._inv:
+            keys = [k for k, _ in spec]
+            residues = list(zip(keys, self._residues(keys, [m for _, m in spec])))
+            pairs = tuple((min(a, b), max(a, b)) for i, a in enumerate(keys) for b in keys[i + 1 :])
+            self._inv[memo] = (keys, residues, pairs)
+        return self._inv[memo]
+
+    def _node_shape(self):
+        if "shape" not in self._phasors:
+            self._phasors["shape"] = np.broadcast_shapes(np.shape(self.t), *(np.shape(z) for z in self.nodes.values()))
+        return self._phasors["shape"]
 
     def _min_separation(self, pairs):
         """min |z_a - z_b| over node pairs, cached."""
@@ -571,11 +588,14 @@ def _accumulate(acc, values):
 def _poly_in_t(coeffs, t):
     """sum_n coeffs[n] t^n with complex coefficients and real t, by two real
     Horner recurrences (cheaper than complex arithmetic on t-sized arrays)."""
-    re = [np.real(c) for c in coeffs]
-    im = [np.imag(c) for c in coeffs]
     if len(coeffs) == 1:
         return coeffs[0]
-    return _horner(re, t) + 1j * _horner(im, t)
+    re = _horner([np.real(c) for c in coeffs], t)
+    im = _horner([np.imag(c) for c in coeffs], t)
+    out = np.empty(np.broadcast_shapes(np.shape(re), np.shape(im)), dtype=complex)
+    out.real = re
+    out.imag = im
+    return out
 
 
 def _min_abs(values):
