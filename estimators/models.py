@@ -586,6 +586,18 @@ _CHEB_TOL = 1e-13
 _CHEB_KEEP = 1e-15
 
 
+def _block_scale(entry_scale: np.ndarray) -> np.ndarray:
+    """Scale of each of the 24 entries of Phi for its round-off: the largest
+    entry of the same output row and input group (state or torque columns).
+    An entry that is small by cancellation (e.g. psi from phi near r0 dt = pi)
+    carries the round-off of its row, not of its own size."""
+    block = entry_scale.reshape(4, 6)
+    out = np.empty((4, 6))
+    out[:, :4] = block[:, :4].max(axis=1, keepdims=True)
+    out[:, 4:] = block[:, 4:].max(axis=1, keepdims=True)
+    return np.maximum(out.reshape(24), 1e-300)
+
+
 class ClosedFormTransition:
     r"""Closed-form attitude transition ``Phi(lam; dt)``, tabulated in ``lam``.
 
@@ -625,8 +637,9 @@ class ClosedFormTransition:
     the 6 unit vectors at the Chebyshev nodes ``lam_j = c + h cos(pi (j +
     1/2) / N)``; the coefficients follow from the discrete cosine
     transform, and the degree is raised (16 to 128) until the last quarter
-    of the coefficients of every entry is below 1e-13 of its largest (the
-    series has converged to round-off); terms below 1e-15 are dropped.  Evaluating
+    of the coefficients of every entry is below 1e-13 of the largest entry
+    of its row and column group (the series has converged to round-off);
+    terms below 1e-15 of it are dropped.  Evaluating
     the series costs one Clenshaw recursion, instead of the closed form's
     divided differences at every step.
     """
@@ -662,7 +675,7 @@ class ClosedFormTransition:
             kernel = np.cos(np.pi * np.outer(j, j + 0.5) / degree)  # (k, j)
             coeffs = (2.0 / degree) * kernel @ values
             coeffs[0] *= 0.5
-            rel = np.abs(coeffs) / np.maximum(np.max(np.abs(coeffs), axis=0), 1e-300)
+            rel = np.abs(coeffs) / _block_scale(np.max(np.abs(coeffs), axis=0))
             if np.max(rel[-(degree // 4):]) < _CHEB_TOL:
                 # Converged to round-off well before the top: keep the terms
                 # above the round-off plateau only (fewer Clenshaw steps).

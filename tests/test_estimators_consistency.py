@@ -1,0 +1,58 @@
+"""Filter consistency over seeded Monte Carlo runs: NEES and NIS inside their
+95% chi-square bounds, for the kf and the ukf (issue 4, "Consistency").
+
+Each run draws its truth from the filter's prior (initial rates and angles,
+the torque offset, and lam for the ukf) and its noise from its own child of
+one SeedSequence, integrates the nonlinear truth model and filters 10 s of
+50 Hz gyro and 10 Hz attitude samples (501 steps)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from spinaxis.estimators import chi2_interval, monte_carlo
+from spinaxis.scenario import DEFAULT_SCENARIO_TOML, loads_scenario
+
+RUNS = 50
+SHORT = DEFAULT_SCENARIO_TOML.replace("duration = 60.0 ", "duration = 10.0 ")
+
+CASES = {
+    "kf": ("kf", ""),
+    "kf bias velocity": ("kf", "[sensors]\nvelocity_rate = 2.0\n[estimator]\nbias_sigma = 1e-3\nvelocity = true\n"),
+    "ukf lam": ("ukf", "[estimator]\nfilter = 'ukf'\nlam_sigma = 100.0\n"),
+}
+
+
+@pytest.fixture(scope="module", params=list(CASES))
+def consistency(request):
+    kind, extra = CASES[request.param]
+    scenario = loads_scenario(SHORT + extra)
+    return request.param, monte_carlo(scenario, runs=RUNS, seed=20260413, filter=kind)
+
+
+def test_mean_nees_and_nis_inside_their_chi_square_bounds(consistency) -> None:
+    name, result = consistency
+    summary = result.summary()
+    assert summary["runs"] == RUNS and summary["steps"] == 501
+    low, high = summary["nees_bounds"]
+    assert low < summary["mean_nees"] < high, (name, summary)
+    low, high = summary["nis_per_dof_bounds"]
+    assert low < summary["mean_nis_per_dof"] < high, (name, summary)
+    # Step by step, about 95% of the run-averaged values lie inside.
+    inside = summary["fraction_inside"]
+    assert inside["nees"] >= 0.90 and inside["nis"] >= 0.90, (name, inside)
+
+
+def test_errors_match_the_reported_sigmas(consistency) -> None:
+    """Per state, the error spread over the runs equals the filter's sigma."""
+    name, result = consistency
+    ratio = np.sqrt(np.mean(result.errors[:, -1, :] ** 2, axis=0)) / np.mean(result.sd[:, -1, :], axis=0)
+    # 50 runs: the sample RMS of a unit normal lies in [0.8, 1.2] with 95% probability.
+    assert np.all((ratio > 0.75) & (ratio < 1.3)), (name, dict(zip(result.names, ratio)))
+
+
+def test_chi2_interval_is_the_two_sided_quantile() -> None:
+    low, high = chi2_interval(np.array([2, 4]), runs=10)
+    np.testing.assert_allclose(low, [9.590777 / 10, 24.433039 / 10], rtol=1e-6)
+    np.testing.assert_allclose(high, [34.169607 / 10, 59.341707 / 10], rtol=1e-6)
