@@ -6,7 +6,7 @@ its matrices at every step and keeps the record of the run.
 * **Predict**: ``x^- = F x + c``, ``P^- = F P F^T + Q`` with ``F, c, Q``
   from :class:`~spinaxis.estimators.models.LinearProcessModel` (the exact
   Van Loan discretisation of MODEL.md's LTI model over the step, cached
-  per dt), then ``P^-`` is symmetrised.
+  per dt); ``P^-`` is symmetric to rounding and is stored symmetrised.
 * **Update** with the samples present at that time (an empty field is
   skipped, never read as zero): ``y = z - H x^-``, ``S = H P^- H^T + R``,
   ``K = P^- H^T S^-1``, ``x = x^- + K y`` and the Joseph form
@@ -36,7 +36,33 @@ from .models import EstimationProblem, LinearProcessModel
 from .result import Estimate
 from .sensors import Measurements
 
-__all__ = ["KalmanEstimator"]
+__all__ = ["KalmanEstimator", "small_inverse"]
+
+
+def small_inverse(s: np.ndarray) -> np.ndarray:
+    """Inverse of an innovation covariance, closed form for 1x1 and 2x2.
+
+    filterpy's ``KalmanFilter.inv`` hook (default :func:`numpy.linalg.inv`):
+    most steps fuse the two gyro axes only, and the 2x2 formula skips
+    numpy's general-purpose overhead.
+
+    Parameters
+    ----------
+    s : ndarray, shape (m, m)
+        Symmetric positive definite.
+
+    Returns
+    -------
+    ndarray, shape (m, m)
+    """
+    m = s.shape[0]
+    if m == 2:
+        a, b, c, d = s[0, 0], s[0, 1], s[1, 0], s[1, 1]
+        det = a * d - b * c
+        return np.array([[d / det, -b / det], [-c / det, a / det]])
+    if m == 1:
+        return 1.0 / s
+    return np.linalg.inv(s)
 
 
 class KalmanEstimator(SpinFilter):
@@ -110,6 +136,7 @@ class KalmanEstimator(SpinFilter):
         kf.Q = np.zeros((problem.n, problem.n))
         kf.x_prior, kf.P_prior = kf.x.copy(), kf.P.copy()
         kf.x_post, kf.P_post = kf.x.copy(), kf.P.copy()
+        kf.inv = small_inverse
         self.filter = kf
         self._eye = np.eye(problem.n)
 
@@ -151,11 +178,10 @@ class KalmanEstimator(SpinFilter):
             return self._eye
         f, c, q = self.model.step(self.t, t)
         kf = self.filter
-        if c.any():
+        if c is not self.model.zero_c:
             kf.predict(u=c.reshape(-1, 1), B=self._eye, F=f, Q=q)
         else:
             kf.predict(F=f, Q=q)
-        kf.P = 0.5 * (kf.P + kf.P.T)
         self.t = float(t)
         return f
 
@@ -214,24 +240,25 @@ class KalmanEstimator(SpinFilter):
         kf = self.filter
         model, meas = self.model, self.measurement
         eye = self._eye
+        zero_c = model.zero_c
         t_prev = self.t
-        p_post = kf.P.copy()
+        transitions = [eye] * run.t.size
+        codes = run.codes.tolist()
+        times = run.t.tolist()
         start = time.perf_counter()
         for k in range(run.t.size):
-            tk = float(run.t[k])
+            tk = times[k]
             if tk > t_prev:
                 f, c, q = model.step(t_prev, tk)
-                if c.any():
-                    kf.predict(u=c.reshape(-1, 1), B=eye, F=f, Q=q)
-                else:
+                if c is zero_c:
                     kf.predict(F=f, Q=q)
-                p = kf.P
-                kf.P = 0.5 * (p + p.T)
-                run.cross[k] = p_post @ f.T
+                else:
+                    kf.predict(u=c.reshape(-1, 1), B=eye, F=f, Q=q)
+                transitions[k] = f
                 t_prev = tk
             run.x_prior[k] = kf.x[:, 0]
             run.P_prior[k] = kf.P
-            code = int(run.codes[k])
+            code = codes[k]
             if code:
                 h, r, select = meas.matrices(code, tk)
                 kf.update(run.z[k, select].reshape(-1, 1), r, h)
@@ -241,9 +268,17 @@ class KalmanEstimator(SpinFilter):
                 run.nis[k] = y @ kf.SI @ y
                 run.nis_dof[k] = select.size
             run.x[k] = kf.x[:, 0]
-            p_post = kf.P
-            run.P[k] = p_post
+            run.P[k] = kf.P
+        # F P F^T + Q is symmetric up to rounding; store it exactly symmetric
+        # (the filter's own P is symmetrised after every update).
+        run.P_prior += np.swapaxes(run.P_prior, 1, 2)
+        run.P_prior *= 0.5
+        run.P += np.swapaxes(run.P, 1, 2)
+        run.P *= 0.5
         wall = time.perf_counter() - start
+        # Cross covariances of the steps, for the smoother: P[k-1] F_k^T.
+        if run.t.size > 1:
+            run.cross[1:] = run.P[:-1] @ np.swapaxes(np.array(transitions[1:]), 1, 2)
         self.t = t_prev
         info = {
             "wall_time_s": wall,

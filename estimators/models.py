@@ -418,8 +418,12 @@ class LinearProcessModel:
         self._dyn_lin = [_LINEAR_INDEX[self.names[i]] for i in self._dyn]
         self._torque = [self.names.index(m) for m in ("M1", "M2") if m in self.names]
         self.cache: _LRU = _LRU()
-        self._zero_c = np.zeros(n)
+        #: The forcing returned for steps without any (test with ``is``).
+        self.zero_c = np.zeros(n)
+        self.zero_c.setflags(write=False)
         self._zero_q = np.zeros((n, n))
+        self._one_segment = len(problem.segments) == 1
+        self._t_end = problem.t_end * (1.0 + 1e-12) + 1e-12
 
     def _load(self, segment: int) -> tuple[float, ...]:
         load = self.problem.segments[segment][2]
@@ -483,7 +487,7 @@ class LinearProcessModel:
         else:
             q = self._zero_q
         if not c.any():
-            c = self._zero_c
+            c = self.zero_c
         for arr in (f, c, q):
             arr.setflags(write=False)
         return self.cache.put(key, (f, c, q))
@@ -502,7 +506,8 @@ class LinearProcessModel:
             State transition.
         c : ndarray, shape (n,)
             Known forcing over the step (force, known torques, and the jumps
-            of the torque prior mean at segment boundaries).
+            of the torque prior mean at segment boundaries); the read-only
+            :attr:`zero_c` when there is none.
         Q : ndarray, shape (n, n)
             Process noise covariance accumulated over the step.
 
@@ -513,6 +518,8 @@ class LinearProcessModel:
         adds the change of the prior torque mean to the torque states.
         Single-segment steps are cached (read-only arrays).
         """
+        if self._one_segment and t1 <= self._t_end:
+            return self._single(t1 - t0, 0)
         problem = self.problem
         prev = problem.segment_of(t0)
         pieces = problem.pieces(t0, t1)
@@ -639,9 +646,9 @@ class ClosedFormTransition:
     transform, and the degree is raised (16 to 128) until the last quarter
     of the coefficients of every entry is below 1e-13 of the largest entry
     of its row and column group (the series has converged to round-off);
-    terms below 1e-15 of it are dropped.  Evaluating
-    the series costs one Clenshaw recursion, instead of the closed form's
-    divided differences at every step.
+    terms below 1e-15 of it are dropped.  Evaluating the series is one
+    product of ``T_k(x) = cos(k arccos x)`` with the coefficients, instead of
+    the closed form's divided differences at every step.
     """
 
     def __init__(self, body5, r0, lam_center, lam_halfwidth, mode="table") -> None:
@@ -678,7 +685,7 @@ class ClosedFormTransition:
             rel = np.abs(coeffs) / _block_scale(np.max(np.abs(coeffs), axis=0))
             if np.max(rel[-(degree // 4):]) < _CHEB_TOL:
                 # Converged to round-off well before the top: keep the terms
-                # above the round-off plateau only (fewer Clenshaw steps).
+                # above the round-off plateau only (fewer terms to evaluate).
                 keep = int(np.max(np.flatnonzero(np.max(rel, axis=1) > _CHEB_KEEP))) + 1
                 return (center, halfwidth, coeffs[: max(keep, 2)].copy())
         raise ModelError(
@@ -720,14 +727,9 @@ class ClosedFormTransition:
             table = self.tables.put(key, self._build(key, mid, half))
             center, halfwidth, coeffs = table
             x = (lam - center) / halfwidth
-        # Clenshaw recursion for all 24 entries at once: (K, 24).
-        b1 = np.zeros((lam.size, 24))
-        b2 = np.zeros((lam.size, 24))
-        x2 = 2.0 * x[:, None]
-        for c in coeffs[:0:-1]:
-            b1, b2 = x2 * b1 - b2 + c, b1
-        out = x[:, None] * b1 - b2 + coeffs[0]
-        return out.reshape(lam.size, 4, 6)
+        # T_k(x) = cos(k arccos x) for all terms at once, then one product.
+        terms = np.cos(np.outer(np.arccos(np.clip(x, -1.0, 1.0)), np.arange(coeffs.shape[0])))
+        return (terms @ coeffs).reshape(lam.size, 4, 6)
 
     def propagate(self, x4, torque, lam, dt) -> np.ndarray:
         """Propagate attitude blocks over ``dt``.
@@ -750,7 +752,8 @@ class ClosedFormTransition:
         if self.mode == "direct":
             return closed_form_attitude(x4, torque, lam, self.body5, self.r0, dt)
         phi = self.matrices(np.broadcast_to(lam, (x4.shape[0],)), dt)
-        return np.einsum("kij,kj->ki", phi[:, :, :4], x4) + np.einsum("kij,kj->ki", phi[:, :, 4:], torque)
+        start = np.concatenate((x4, torque), axis=1)[:, :, None]
+        return (phi @ start)[:, :, 0]
 
 
 # ---------------------------------------------------------------------------

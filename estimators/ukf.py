@@ -45,7 +45,7 @@ from .models import ClosedFormTransition, EstimationProblem, LinearProcessModel
 from .result import Estimate
 from .sensors import Measurements
 
-__all__ = ["UnscentedEstimator", "VectorisedUKF", "LAM_TABLE_SIGMAS"]
+__all__ = ["UnscentedEstimator", "VectorisedUKF", "SigmaPoints", "upper_cholesky", "LAM_TABLE_SIGMAS"]
 
 #: Half width of the lam table, in prior sigmas of lam.
 LAM_TABLE_SIGMAS = 10.0
@@ -56,7 +56,8 @@ class VectorisedUKF(_FilterpyUKF):
 
     ``fx(sigmas, dt, **fx_args)`` takes the (2n+1, n) array of sigma points
     and returns the propagated array; filterpy itself calls ``fx`` once per
-    sigma point.  Everything else is filterpy's.
+    sigma point.  The cross covariance of the update is one matrix product
+    instead of filterpy's loop.  Everything else is filterpy's.
 
     Attributes
     ----------
@@ -84,6 +85,77 @@ class VectorisedUKF(_FilterpyUKF):
         self.sigmas_x = self.points_fn.sigma_points(self.x, self.P)
         self.sigmas_y = fx(self.sigmas_x, dt, **fx_args)
         self.sigmas_f = self.sigmas_y.copy()
+
+
+    def cross_variance(self, x, z, sigmas_f, sigmas_h):
+        """``Pxz = sum_i Wc_i (X_i - x)(Z_i - z)^T`` in one product.
+
+        Same value as filterpy's loop over the sigma points (the residuals
+        here are plain differences).
+
+        Parameters
+        ----------
+        x : ndarray, shape (n,)
+            Prior mean.
+        z : ndarray, shape (m,)
+            Predicted measurement.
+        sigmas_f : ndarray, shape (2n+1, n)
+            Prior sigma points.
+        sigmas_h : ndarray, shape (2n+1, m)
+            Their measurements.
+
+        Returns
+        -------
+        ndarray, shape (n, m)
+        """
+        return ((sigmas_f - x) * self.Wc[:, None]).T @ (sigmas_h - z)
+
+
+class SigmaPoints(MerweScaledSigmaPoints):
+    """filterpy's :class:`~filterpy.kalman.MerweScaledSigmaPoints`, with the
+    2n+1 points built in one array operation (same points, same order:
+    ``x``, ``x + U[k]``, ``x - U[k]`` with ``U`` the upper Cholesky factor of
+    ``(n + lambda) P``)."""
+
+    def sigma_points(self, x, P):
+        """Sigma points of ``(x, P)``.
+
+        Parameters
+        ----------
+        x : ndarray, shape (n,)
+            Mean.
+        P : ndarray, shape (n, n)
+            Covariance, symmetric positive definite.
+
+        Returns
+        -------
+        ndarray, shape (2n+1, n)
+        """
+        n = self.n
+        lambda_ = self.alpha**2 * (n + self.kappa) - n
+        u = self.sqrt((lambda_ + n) * np.asarray(P))
+        x = np.asarray(x, dtype=float)
+        return np.concatenate((x[None, :], x + u, x - u))
+
+
+def upper_cholesky(a: np.ndarray) -> np.ndarray:
+    """Upper Cholesky factor ``U`` with ``U^T U = a`` (filterpy's convention).
+
+    Parameters
+    ----------
+    a : ndarray, shape (n, n)
+        Symmetric positive definite.
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        If ``a`` is not positive definite.
+    """
+    return np.linalg.cholesky(a).T
 
 
 def _linear_hx(x: np.ndarray, H: np.ndarray) -> np.ndarray:
@@ -156,7 +228,7 @@ class UnscentedEstimator(SpinFilter):
                                       P0=problem.P0[np.ix_(keep, keep)])
             self._noise = (LinearProcessModel(sub), keep)
         n = problem.n
-        points = MerweScaledSigmaPoints(n, alpha=alpha, beta=beta, kappa=kappa)
+        points = SigmaPoints(n, alpha=alpha, beta=beta, kappa=kappa, sqrt_method=upper_cholesky)
         ukf = VectorisedUKF(dim_x=n, dim_z=len(self.columns), dt=1.0, hx=_linear_hx,
                             fx=self.process if fx is None else fx, points=points)
         ukf.x = problem.x0.copy()
@@ -191,8 +263,13 @@ class UnscentedEstimator(SpinFilter):
         """
         problem = self.problem
         out = np.array(sigmas, dtype=float, copy=True)
-        prev = problem.segment_of(t0)
-        for piece_dt, seg in problem.pieces(t0, t1):
+        if len(problem.segments) == 1 and t1 <= problem.t_end:
+            pieces = [(t1 - t0, 0)]
+            prev = 0
+        else:
+            pieces = problem.pieces(t0, t1)
+            prev = problem.segment_of(t0)
+        for piece_dt, seg in pieces:
             if self._i_torque:
                 if seg != prev:
                     out[:, self._i_torque] += problem.torque_prior(seg) - problem.torque_prior(prev)
