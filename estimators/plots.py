@@ -196,13 +196,15 @@ def consistency_figure(results, labels: Sequence[str] | None = None, *, title: s
         ax.set_title(f"{label}: NEES, {res.fraction_inside()['nees']:.0%} of steps inside")
         ax.legend(loc="upper right", fontsize="small")
         ax = row[1]
-        fused = res.nis_dof > 0
         lo, hi = res.nis_bounds
-        dof = res.nis_dof[fused]
-        ax.plot(res.t[fused], res.mean_nis[fused] / dof, color=_ESTIMATE, lw=0.6,
-                label="mean NIS / m")
-        ax.plot(res.t[fused], lo[fused] / dof, color=_BOUND, lw=0.6, ls=":", label=f"{res.confidence:.0%} bounds")
-        ax.plot(res.t[fused], hi[fused] / dof, color=_BOUND, lw=0.6, ls=":")
+        # One curve per number of fused samples m, each with its own bounds.
+        for k, m in enumerate(sorted(set(res.nis_dof[res.nis_dof > 0].tolist()))):
+            rows = res.nis_dof == m
+            color = ("tab:blue", "tab:orange", "tab:purple", "tab:brown")[k % 4]
+            ax.plot(res.t[rows], res.mean_nis[rows] / m, color=color, lw=0.6, marker=".", ms=2,
+                    label=f"mean NIS / m, m = {m}")
+            ax.axhline(lo[rows][0] / m, color=color, lw=0.8, ls=":")
+            ax.axhline(hi[rows][0] / m, color=color, lw=0.8, ls=":")
         ax.axhline(1.0, color=_TRUTH, lw=0.8, ls="--")
         ax.set_ylabel("NIS / m")
         ax.set_title(f"{label}: NIS, {res.fraction_inside()['nis']:.0%} of updates inside")
