@@ -375,7 +375,18 @@ class Plan:
         return -(-self.cases // self.chunk_cases)
 
     def chunk_bounds(self, index: int) -> tuple[int, int]:
-        """First and one-past-last case of chunk ``index``."""
+        """First and one-past-last case of a chunk.
+
+        Parameters
+        ----------
+        index : int
+            Chunk number.
+
+        Returns
+        -------
+        tuple of int
+            ``(start, stop)`` case numbers.
+        """
         start = index * self.chunk_cases
         return start, min(start + self.chunk_cases, self.cases)
 
@@ -385,12 +396,33 @@ class Plan:
         return tuple(d.parameter for d in self.dispersions if d.dispersed)
 
     def dispersion(self, parameter: str) -> Dispersion:
-        """The :class:`Dispersion` of ``parameter``."""
+        """The distribution of one parameter.
+
+        Parameters
+        ----------
+        parameter : str
+            One of :data:`PARAMETERS`.
+
+        Returns
+        -------
+        Dispersion
+        """
         return self.dispersions[PARAMETERS.index(parameter)]
 
     def nominal(self, parameter: str) -> float | None:
-        """Nominal value of a body or initial-state parameter; None for a
-        load bias (its nominal differs per segment)."""
+        """Nominal value of a body or initial-state parameter.
+
+        Parameters
+        ----------
+        parameter : str
+            One of :data:`PARAMETERS`.
+
+        Returns
+        -------
+        float or None
+            In the parameter's unit; None for a load bias (its nominal value
+            differs per segment).  ``lambda3`` gives the effective ``lam``.
+        """
         kind, k = _SLOT[parameter]
         if kind == "body":
             return float(self.body5[k])
@@ -808,7 +840,17 @@ class MonteCarloResult:
         return out
 
     def write_json(self, path: str | os.PathLike[str]) -> Path:
-        """Write :meth:`to_dict` as JSON to ``path`` and return it as a Path."""
+        """Write :meth:`to_dict` as JSON (``stats.json``).
+
+        Parameters
+        ----------
+        path : str or path-like
+            Output file, overwritten.
+
+        Returns
+        -------
+        Path
+        """
         path = Path(path)
         path.write_text(json.dumps(self.to_dict(), indent=2) + "\n", encoding="utf-8")
         return path
@@ -830,8 +872,10 @@ class MonteCarloResult:
         -----
         Arrays: ``case`` (index), one array per metric (``coning`` ...),
         ``delta_<name>`` per dispersed parameter (deviation from nominal),
-        ``nominal_<name>`` for the body and initial-state parameters, and the
-        scalars ``seed``, ``chunk_cases``.
+        ``nominal_<name>`` for the dispersed body and initial-state
+        parameters (``nominal_lam``, the effective momentum
+        ``lambda3 - e H l^2 cos(sigma)``, for ``lambda3``), and the scalars
+        ``seed``, ``chunk_cases``.
         """
         if self.deltas is None:
             raise ModelError("the per-case inputs were not kept: run with keep_inputs=True")
@@ -841,7 +885,8 @@ class MonteCarloResult:
             arrays[f"delta_{name}"] = values
             nominal = self.plan.nominal(name)
             if nominal is not None:
-                arrays[f"nominal_{name}"] = np.float64(nominal)
+                # lambda3 shifts the effective momentum lam = lambda3 - e H l^2 cos(sigma).
+                arrays[f"nominal_{'lam' if name == 'lambda3' else name}"] = np.float64(nominal)
         arrays["seed"] = np.int64(self.plan.seed)
         arrays["chunk_cases"] = np.int64(self.plan.chunk_cases)
         path = Path(path)
