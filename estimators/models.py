@@ -720,7 +720,7 @@ class ClosedFormTransition:
         if halfwidth == 0.0:
             return np.broadcast_to(coeffs.reshape(4, 6), (lam.size, 4, 6))
         x = (lam - center) / halfwidth
-        if np.any(np.abs(x) > 1.0):
+        if np.abs(x).max() > 1.0:
             mid = float(np.mean(lam))
             half = max(halfwidth, 1.5 * float(np.max(np.abs(lam - mid))))
             self.rebuilds += 1
@@ -728,7 +728,7 @@ class ClosedFormTransition:
             center, halfwidth, coeffs = table
             x = (lam - center) / halfwidth
         # T_k(x) = cos(k arccos x) for all terms at once, then one product.
-        terms = np.cos(np.outer(np.arccos(np.clip(x, -1.0, 1.0)), np.arange(coeffs.shape[0])))
+        terms = np.cos(np.outer(np.arccos(x), np.arange(coeffs.shape[0])))
         return (terms @ coeffs).reshape(lam.size, 4, 6)
 
     def propagate(self, x4, torque, lam, dt) -> np.ndarray:
@@ -751,7 +751,10 @@ class ClosedFormTransition:
         """
         if self.mode == "direct":
             return closed_form_attitude(x4, torque, lam, self.body5, self.r0, dt)
-        phi = self.matrices(np.broadcast_to(lam, (x4.shape[0],)), dt)
+        lam = np.asarray(lam, dtype=float)
+        if lam.shape != (x4.shape[0],):
+            lam = np.broadcast_to(lam, (x4.shape[0],))
+        phi = self.matrices(lam, dt)
         start = np.concatenate((x4, torque), axis=1)[:, :, None]
         return (phi @ start)[:, :, 0]
 

@@ -10,13 +10,20 @@ enters the closed form nonlinearly, through ``a1, a2`` and ``Omega``.
 
 * **Predict**: sigma points ``X_i`` of ``(x, P)``; ``Y_i = fx(X_i)``;
   ``x^- = sum Wm_i Y_i``, ``P^- = sum Wc_i (Y_i - x^-)(Y_i - x^-)^T + Q``
-  (filterpy's unscented transform), symmetrised.  The cross covariance
+  (the unscented transform, passed to filterpy through its ``UT`` hook in a
+  form without ``diag(Wc)``), symmetrised.  The cross covariance
   ``sum Wc_i (X_i - x)(Y_i - x^-)^T`` is kept for the smoother.
 * **Update**: filterpy's unscented update with the (linear) measurement
   function ``h(x) = H x``, then the covariance is recomputed in the Joseph
   form ``P = (I - K H) P^- (I - K H)^T + K R K^T``, equal to filterpy's
   ``P^- - K S K^T`` for a linear ``h`` but positive semi-definite for any
   rounding of ``K``, and symmetrised.  NIS ``y^T S^-1 y`` is logged.
+
+filterpy's hooks carry the speed-ups, each computing filterpy's own
+formula: the process function on all sigma points at once
+(:class:`VectorisedUKF`), the sigma points and the cross covariance as array
+operations, the Cholesky factor by LAPACK ``dpotrf`` (``sqrt_method``), the
+2x2 inverse of ``S`` in closed form (``inv``).
 
 The default sigma-point parameters ``alpha = 1, beta = 2, kappa = 0`` give
 all-positive covariance weights (``Wc_0 = 2``, ``Wc_i = 1/(2n)``), so ``P^-``
@@ -39,13 +46,16 @@ from typing import Any, Callable
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints
 from filterpy.kalman import UnscentedKalmanFilter as _FilterpyUKF
+from scipy.linalg.lapack import dpotrf as _dpotrf
 
 from .base import SpinFilter
+from .kf import small_inverse
 from .models import ClosedFormTransition, EstimationProblem, LinearProcessModel
 from .result import Estimate
 from .sensors import Measurements
 
-__all__ = ["UnscentedEstimator", "VectorisedUKF", "SigmaPoints", "upper_cholesky", "LAM_TABLE_SIGMAS"]
+__all__ = ["UnscentedEstimator", "VectorisedUKF", "SigmaPoints", "upper_cholesky", "unscented_transform",
+           "LAM_TABLE_SIGMAS"]
 
 #: Half width of the lam table, in prior sigmas of lam.
 LAM_TABLE_SIGMAS = 10.0
@@ -139,7 +149,8 @@ class SigmaPoints(MerweScaledSigmaPoints):
 
 
 def upper_cholesky(a: np.ndarray) -> np.ndarray:
-    """Upper Cholesky factor ``U`` with ``U^T U = a`` (filterpy's convention).
+    """Upper Cholesky factor ``U`` with ``U^T U = a`` (filterpy's convention,
+    :func:`scipy.linalg.cholesky`), by LAPACK ``dpotrf`` directly.
 
     Parameters
     ----------
@@ -153,13 +164,57 @@ def upper_cholesky(a: np.ndarray) -> np.ndarray:
     Raises
     ------
     numpy.linalg.LinAlgError
-        If ``a`` is not positive definite.
+        If ``a`` is not positive definite (the covariance lost definiteness).
     """
-    return np.linalg.cholesky(a).T
+    factor, info = _dpotrf(a, lower=0, clean=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(
+            f"covariance is not positive definite (LAPACK dpotrf info = {info})")
+    return factor
 
 
-def _linear_hx(x: np.ndarray, H: np.ndarray) -> np.ndarray:
-    return H @ x
+def unscented_transform(sigmas, Wm, Wc, noise_cov=None, mean_fn=None, residual_fn=None):
+    """filterpy's :func:`~filterpy.kalman.unscented_transform` for plain
+    residuals, without forming ``diag(Wc)``: ``x = sum Wm_i X_i``,
+    ``P = sum Wc_i (X_i - x)(X_i - x)^T + noise_cov``.
+
+    Parameters
+    ----------
+    sigmas : ndarray, shape (2n+1, k)
+        Sigma points.
+    Wm, Wc : ndarray, shape (2n+1,)
+        Mean and covariance weights.
+    noise_cov : ndarray, shape (k, k), optional
+        Added to the covariance.
+    mean_fn, residual_fn : None
+        Must be None (plain means and differences), as in this filter.
+
+    Returns
+    -------
+    x : ndarray, shape (k,)
+    P : ndarray, shape (k, k)
+    """
+    if mean_fn is not None or residual_fn not in (None, np.subtract):
+        raise ValueError("unscented_transform: custom mean or residual functions are not supported")
+    x = Wm @ sigmas
+    y = sigmas - x
+    P = (y * Wc[:, None]).T @ y
+    if noise_cov is not None:
+        P = P + noise_cov
+    return x, P
+
+
+def _linear_hx(x: np.ndarray, H: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+    """``h(x) = H x``; ``x[rows]`` when every row of ``H`` picks one state."""
+    return H @ x if rows is None else x[rows]
+
+
+def _selection(h: np.ndarray) -> np.ndarray | None:
+    """State index of each row of ``H`` if each row is a unit vector, else None."""
+    ones = h == 1.0
+    if np.all(ones.sum(axis=1) == 1) and np.all((h == 0.0) | ones):
+        return np.argmax(ones, axis=1)
+    return None
 
 
 class UnscentedEstimator(SpinFilter):
@@ -216,6 +271,8 @@ class UnscentedEstimator(SpinFilter):
         super().__init__(problem)
         names = problem.names
         self._i_torque = [names.index(m) for m in ("M1", "M2") if m in names]
+        # M1, M2 are adjacent: a slice reads them as a view, not a copy.
+        self._torque_cols = slice(self._i_torque[0], self._i_torque[0] + 2) if self._i_torque else None
         self._i_lam = names.index("lam") if "lam" in names else None
         lam0 = problem.body5[3]
         half = LAM_TABLE_SIGMAS * problem.estimator.lam_sigma if self._i_lam is not None else 0.0
@@ -235,7 +292,9 @@ class UnscentedEstimator(SpinFilter):
         ukf.P = problem.P0.copy()
         ukf.Q = np.zeros((n, n))
         ukf.x_prior, ukf.P_prior = ukf.x.copy(), ukf.P.copy()
+        ukf.inv = small_inverse
         self.filter = ukf
+        self._rows: dict[int, np.ndarray | None] = {}
         self._eye = np.eye(n)
 
     def _fixed(self) -> dict[str, float]:
@@ -272,8 +331,8 @@ class UnscentedEstimator(SpinFilter):
         for piece_dt, seg in pieces:
             if self._i_torque:
                 if seg != prev:
-                    out[:, self._i_torque] += problem.torque_prior(seg) - problem.torque_prior(prev)
-                torque = out[:, self._i_torque]
+                    out[:, self._torque_cols] += problem.torque_prior(seg) - problem.torque_prior(prev)
+                torque = out[:, self._torque_cols]
             else:
                 torque = np.broadcast_to(problem.torque_prior(seg), (out.shape[0], 2))
             lam = out[:, self._i_lam] if self._i_lam is not None else problem.body5[3]
@@ -294,7 +353,7 @@ class UnscentedEstimator(SpinFilter):
         ukf = self.filter
         x_post = ukf.x.copy()
         ukf.Q = self._q(t0, t1)
-        ukf.predict(dt=t1 - t0, t0=t0, t1=t1)
+        ukf.predict(dt=t1 - t0, UT=unscented_transform, t0=t0, t1=t1)
         p = ukf.P
         ukf.P = 0.5 * (p + p.T)
         ukf.P_prior = ukf.P.copy()
@@ -306,10 +365,13 @@ class UnscentedEstimator(SpinFilter):
     def _update(self, zrow: np.ndarray, code: int, t: float) -> tuple[float, int]:
         ukf = self.filter
         h, r, select = self.measurement.matrices(code, t)
+        if code not in self._rows:
+            self._rows[code] = _selection(h)
         p_prior = ukf.P
-        ukf.update(zrow[select], R=r, H=h)
-        i_kh = self._eye - ukf.K @ h
-        p = i_kh @ p_prior @ i_kh.T + ukf.K @ r @ ukf.K.T
+        ukf.update(zrow[select], R=r, UT=unscented_transform, H=h, rows=self._rows[code])
+        k = ukf.K
+        i_kh = self._eye - k @ h
+        p = i_kh @ p_prior @ i_kh.T + (k * np.diag(r)) @ k.T
         ukf.P = 0.5 * (p + p.T)
         ukf.P_post = ukf.P.copy()
         y = ukf.y
