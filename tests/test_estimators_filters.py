@@ -322,3 +322,17 @@ def test_ukf_smoother_equals_the_kf_smoother_for_fixed_lam() -> None:
     kf = rts_smooth(KalmanEstimator(UNKNOWN_TORQUE).run(run.measurements))
     ukf = rts_smooth(UnscentedEstimator(UNKNOWN_TORQUE).run(run.measurements))
     np.testing.assert_allclose((ukf.x - kf.x) / kf.sd, 0.0, rtol=0, atol=1e-6)
+
+
+def test_asynchronous_sensors_use_a_transition_per_dt() -> None:
+    """Gyro at 40 Hz and attitude at 7 Hz interleave: steps of several lengths."""
+    text = DEFAULT_SCENARIO_TOML + "[sensors]\ngyro_rate = 40.0\nattitude_rate = 7.0\n"
+    truth = loads_scenario(text)
+    run = synthesize(truth, seed=48, duration=30.0)
+    dts = np.unique(np.round(np.diff(run.measurements.t), 12))
+    assert dts.size > 3
+    kf = KalmanEstimator(dataclasses.replace(truth, loads=UNKNOWN_TORQUE.loads))
+    est = kf.run(run.measurements)
+    assert len(kf.model.cache) == dts.size  # one exact transition per distinct dt
+    assert _torque_error(est, np.array([18.0, 0.0])) < 0.05
+    assert _attitude_rmse(est, run) <= ATTITUDE_NOISE / 3.0
