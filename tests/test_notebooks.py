@@ -27,7 +27,10 @@ NOTEBOOK_DIR = Path(__file__).resolve().parents[1] / "notebooks"
 NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
 
 #: Inline figures a notebook must show (01: comparison, coning and sweep).
-EXPECTED_FIGURES = {"01_closed_form_vs_numerical.ipynb": 3}
+EXPECTED_FIGURES = {
+    "01_closed_form_vs_numerical.ipynb": 3,
+    "03_state_estimation.ipynb": 6,
+}
 
 _CHECK_KERNEL = "import sys, json; print(json.dumps(sys.executable))"
 
