@@ -499,28 +499,28 @@ class ExpBasis:
             reach = float(np.max(_take(radius, shape, sel) * np.abs(ts)))
             order = _series_order(reach)
             scalar = all(np.ndim(self.nodes[k]) == 0 for k in used) and all(np.ndim(c) == 0 for c, _ in terms)
-            cast = complex if scalar else (lambda v: v)
-            mu_c = cast(mu)
+            if scalar:
+                node = {k: complex(self.nodes[k]) for k in used}
+                coefs = [complex(c) for c, _ in terms]
+                mu_s = complex(mu)
+            else:
+                # Restrict everything to the flagged elements once.
+                node = {k: _take(np.asarray(self.nodes[k], dtype=complex), shape, sel) for k in used}
+                coefs = [_take(np.asarray(c, dtype=complex), shape, sel) for c, _ in terms]
+                mu_s = _take(np.asarray(mu, dtype=complex), shape, sel)
+            shifted = {k: node[k] - mu_s for k in used}
+            memo = {}
             powers = {}
-            for coef, spec in terms:
-                ys = []
-                for k, m in spec:
-                    ys.extend([cast(self.nodes[k]) - mu_c] * m)
-                n = len(ys)
-                c = cast(coef)
-                for m, h in enumerate(_complete_homogeneous(ys, order)):
+            for c, (_, spec) in zip(coefs, terms):
+                seq = _canonical(spec)
+                n = len(seq)
+                for m, h in enumerate(_homogeneous_prefix(seq, shifted, order, memo)):
                     powers[m + n - 1] = powers.get(m + n - 1, 0.0) + c * h * _INV_FACTORIAL[m + n - 1]
             coeffs = [powers.get(k, 0.0) for k in range(max(powers) + 1)]
-            if scalar:
-                acc = coeffs[-1]
-                for c in reversed(coeffs[:-1]):
-                    acc = acc * ts + c
-                result[series] = acc * np.exp(mu_c * ts)
-            else:
-                acc = _take(np.asarray(coeffs[-1], dtype=complex), shape, sel)
-                for c in reversed(coeffs[:-1]):
-                    acc = acc * ts + _take(np.asarray(c, dtype=complex), shape, sel)
-                result[series] = acc * np.exp(_take(np.asarray(mu, dtype=complex), shape, sel) * ts)
+            acc = coeffs[-1]
+            for c in reversed(coeffs[:-1]):
+                acc = acc * ts + c
+            result[series] = acc * np.exp(mu_s * ts)
         rest = ~series
         if rest.any():
             sel = np.zeros(flag.shape, dtype=bool)
@@ -612,10 +612,25 @@ def _max_abs(values):
     return out
 
 
-def _complete_homogeneous(ys, order):
-    """h_0..h_order of the nodes ys (complete homogeneous symmetric polynomials)."""
-    h = [1.0] + [0.0] * order
-    for y in ys:
-        for m in range(1, order + 1):
-            h[m] = h[m] + y * h[m - 1]
+def _canonical(spec):
+    """Expanded node names of a divided difference, zeros first, so that the
+    terms of a combination share prefixes (Gamma0 t^k, then + i r0, ...)."""
+    zeros = [k for k, m in spec if k == "0" for _ in range(m)]
+    others = sorted(k for k, m in spec if k != "0" for _ in range(m))
+    return tuple(zeros + others)
+
+
+def _homogeneous_prefix(seq, shifted, order, memo):
+    """h_0..h_order of the shifted nodes named in ``seq``, built on the
+    longest prefix already in ``memo`` (symmetric, so order is free)."""
+    if seq in memo:
+        return memo[seq]
+    if not seq:
+        memo[seq] = [1.0] + [0.0] * order
+        return memo[seq]
+    h = list(_homogeneous_prefix(seq[:-1], shifted, order, memo))
+    y = shifted[seq[-1]]
+    for m in range(1, order + 1):
+        h[m] = h[m] + y * h[m - 1]
+    memo[seq] = h
     return h
