@@ -365,3 +365,25 @@ def test_two_chained_segments_equal_one_long_segment(state, body, load, t1, t2):
         direct = np.array(analytic.propagate(state, body, load, t1 + t2), dtype=float)
     scale = np.maximum(np.abs(direct - np.array(state)), 1.0)
     assert np.all(np.abs(chained - direct) <= 1e-9 * scale)
+
+
+def test_final_state_reuses_exponentials_across_equal_segments_exactly():
+    """final_state shares one basis between equal-length segments of a body;
+    the chained result must still equal the linear model's, per case."""
+    rng = np.random.default_rng(5)
+    K = 70_000  # large enough to run in blocks on threads
+    body = (10.0 + rng.uniform(-0.5, 0.5, K), 10.0, 16.0, 1.5, 100.0)
+    sched = [(0.0, 5.0, REF_LOAD), (5.0, 10.0, (-0.03, 0.02, 0.0, 0.1, 0.1, 40.0)), (10.0, 15.0, REF_LOAD)]
+    out = analytic.final_state(REF_STATE, body, sched)
+    for k in (0, 12_345, K - 1):
+        one = (body[0][k], *body[1:])
+        ref = [x[-1] for x in linear.propagate_schedule(REF_STATE, one, sched, np.array([0.0, 15.0]))]
+        np.testing.assert_allclose([x[k] for x in out], ref, rtol=1e-10, atol=1e-12)
+
+
+def test_final_state_without_positions_skips_only_positions():
+    sched = [(0.0, 5.0, REF_LOAD), (5.0, 12.0, (-0.03, 0.02, 0.0, 0.1, 0.1, 40.0))]
+    full = analytic.final_state(REF_STATE, REF_BODY, sched)
+    fast = analytic.final_state(REF_STATE, REF_BODY, sched, positions=False)
+    assert fast[9:] == (None, None, None)
+    np.testing.assert_allclose(np.array(fast[:9], dtype=float), np.array(full[:9], dtype=float), rtol=1e-14, atol=1e-15)

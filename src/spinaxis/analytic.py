@@ -207,7 +207,7 @@ def _modal(state, body, load):
     }
 
 
-def propagate(state, body, load, t, *, second_order=False, t_max=None):
+def propagate(state, body, load, t, *, second_order=False, t_max=None, positions=True):
     r"""Closed-form state at time ``t`` after a constant-load segment.
 
     Parameters
@@ -231,6 +231,11 @@ def propagate(state, body, load, t, *, second_order=False, t_max=None):
         which goes beyond the paper.  numpy only.
     t_max : float, optional
         Upper bound of ``t`` when ``t`` is a CasADi symbol.
+    positions : bool, optional
+        If False, skip the displacements (eq. (22) and (29)) and return
+        None for ``x1, x2, x3``; the initial positions may then be None too.
+        About a third cheaper, for callers that need only rates, angles and
+        velocities (the terminal metrics).
 
     Returns
     -------
@@ -247,10 +252,27 @@ def propagate(state, body, load, t, *, second_order=False, t_max=None):
     typo fixes.  Exact for the linearised model of MODEL.md, so it matches
     :func:`spinaxis.linear.propagate` to round-off.
     """
+    if not positions:
+        state = (*state[:9], 0.0, 0.0, 0.0)
     if not bk.any_casadi(*state, *body, *load, t):
-        chunked = _chunked(state, body, load, t, second_order)
+        chunked = _chunked(
+            lambda st, bo, lo, tt: _propagate(st, bo, lo[0], tt, second_order, None, positions, {}),
+            state,
+            body,
+            [load],
+            t,
+            time_axis=second_order,
+        )
         if chunked is not None:
             return chunked
+    return _propagate(state, body, load, t, second_order, t_max, positions, {})
+
+
+def _propagate(state, body, load, t, second_order, t_max, positions, cache):
+    """:func:`propagate` on one block; ``cache`` maps a duration to the
+    :class:`~spinaxis.divdiff.ExpBasis` already built for it (the
+    exponentials and residues depend on the body, the spin and t only, so
+    equal-length segments of one body share them)."""
     p0, q0, r0, psi0, phi0, th0, v10, v20, v30, x10, x20, x30 = state
     m = body[4]
     f1, f2, f3 = load[3], load[4], load[5]
@@ -259,7 +281,12 @@ def propagate(state, body, load, t, *, second_order=False, t_max=None):
     P0, P1, P2, Gamma0 = c["P0"], c["P1"], c["P2"], c["Gamma0"]
     zP, zM, zR, Om_i = c["zP"], c["zM"], c["zR"], c["Om_i"]
 
-    B = _basis(c, t, t_max)
+    key = float(t) if not bk.is_casadi(t) and np.ndim(t) == 0 else None
+    B = cache.get(key) if key is not None else None
+    if B is None:
+        B = _basis(c, t, t_max)
+        if key is not None:
+            cache[key] = B
 
     # Rates in the even basis (module notes): p + i q = P0 + P1 S + P2 U.
     S = bk.real(B.combo([(1.0, [("+", 1), ("-", 1)])]))
@@ -282,21 +309,26 @@ def propagate(state, body, load, t, *, second_order=False, t_max=None):
     xi0 = bk.cplx(x10, x20)
     force_w = bk.cplx(0.0 * f3, -f3) * rot0
     w = w0 + B.combo([(rot0 * f, [("R", 1), ("0", 1)])] + _despun_terms(c, force_w, 1))
-    xi = xi0 + w0 * t + B.combo([(rot0 * f, [("R", 1), ("0", 2)])] + _despun_terms(c, force_w, 2))
+    if positions:
+        xi = xi0 + w0 * t + B.combo([(rot0 * f, [("R", 1), ("0", 2)])] + _despun_terms(c, force_w, 2))
 
     # Axial velocity and displacement, eqs. (17)-(29):
     # v3' = (f3 - Im(conj(f) Gamma)) / m.
     fbar_m = bk.conj(f) * (1.0 / m)
     v3 = v30 + f3 * t / m - bk.imag(B.combo(_inertial_terms(c, fbar_m, 1)))
-    x3 = x30 + v30 * t + f3 * t * t / (2.0 * m) - bk.imag(B.combo(_inertial_terms(c, fbar_m, 2)))
+    if positions:
+        x3 = x30 + v30 * t + f3 * t * t / (2.0 * m) - bk.imag(B.combo(_inertial_terms(c, fbar_m, 2)))
 
     if second_order:
         if bk.any_casadi(*state, *load, t):
             raise ModelError("second_order=True is available with numpy inputs only")
         loss1, loss2 = cosine_loss(state, body, load, t)
         v3 = v3 - f3 * loss1 / (2.0 * m)
-        x3 = x3 - f3 * loss2 / (2.0 * m)
+        if positions:
+            x3 = x3 - f3 * loss2 / (2.0 * m)
 
+    if not positions:
+        return (p, q, r, psi, phi, theta, bk.real(w), bk.imag(w), v3, None, None, None)
     return (p, q, r, psi, phi, theta, bk.real(w), bk.imag(w), v3, bk.real(xi), bk.imag(xi), x3)
 
 
@@ -307,37 +339,48 @@ _CHUNK = 1 << 15
 _THREADS = max(1, min(4, os.cpu_count() or 1))
 
 
-def _chunked(state, body, load, t, second_order):
+def _chunked(fn, state, body, loads, t, *, time_axis=False):
     """Evaluate a large numpy call block by block along the leading axis of
-    the broadcast shape; None when the call is small or not splittable."""
-    args = [np.asarray(x, dtype=float) for x in (*state, *body, *load, t)]
+    the broadcast shape, on :data:`_THREADS` threads; None when the call is
+    small or not splittable.
+
+    ``fn(state, body, loads, t)`` returns 12 entries (None allowed) for one
+    block; ``loads`` is a list of load 6-tuples (one per segment)."""
+    flat_loads = [x for load in loads for x in load]
+    args = [np.asarray(x, dtype=float) for x in (*state, *body, *flat_loads, t)]
     shape = np.broadcast_shapes(*(a.shape for a in args))
     size = int(np.prod(shape)) if shape else 1
     if size <= 2 * _CHUNK or shape[0] < 2:
         return None
-    if second_order and args[-1].ndim >= 1 and args[-1].shape[0] == shape[0]:
+    if time_axis and args[-1].ndim >= 1 and args[-1].shape[0] == shape[0]:
         return None  # the cosine loss accumulates along the time axis
     nd = len(shape)
     args = [a.reshape((1,) * (nd - a.ndim) + a.shape) for a in args]
     step = max(1, _CHUNK * shape[0] // size)
-    out = [np.empty(shape) for _ in range(12)]
+    out = [None] * 12
 
     def block(lo):
         part = [a[lo : lo + step] if a.shape[0] > 1 else a for a in args]
-        vals = propagate(tuple(part[:12]), tuple(part[12:17]), tuple(part[17:23]), part[23], second_order=second_order)
-        for o, v in zip(out, vals):
-            o[lo : lo + step] = v
+        n_load = len(flat_loads)
+        blocks = [tuple(part[17 + 6 * k : 23 + 6 * k]) for k in range(len(loads))]
+        vals = fn(tuple(part[:12]), tuple(part[12:17]), blocks, part[17 + n_load])
+        for i, v in enumerate(vals):
+            if v is not None:
+                if out[i] is None:
+                    out[i] = np.empty(shape)
+                out[i][lo : lo + step] = v
 
-    starts = range(0, shape[0], step)
-    workers = min(_THREADS, len(starts))
+    starts = list(range(0, shape[0], step))
+    block(starts[0])  # allocates the outputs before the threads share them
+    workers = min(_THREADS, len(starts) - 1)
     if workers > 1:
         # numpy releases the GIL inside its loops: blocks overlap on the cores.
         from concurrent.futures import ThreadPoolExecutor
 
         with ThreadPoolExecutor(workers) as pool:
-            list(pool.map(block, starts))
+            list(pool.map(block, starts[1:]))
     else:
-        for lo in starts:
+        for lo in starts[1:]:
             block(lo)
     return tuple(out)
 
@@ -516,11 +559,14 @@ def propagate_schedule(state0, body, schedule, t, *, second_order=False, warn=Tr
 _NAMES = ("p", "q", "r", "psi", "phi", "theta", "v1", "v2", "v3", "x1", "x2", "x3")
 
 
-def final_state(state0, body, schedule, *, second_order=False, t_max=None):
+def final_state(state0, body, schedule, *, second_order=False, t_max=None, positions=True):
     """State at the end of a schedule, for numpy arrays or CasADi symbols.
 
-    This is the predictor of the optimiser: loads and the initial state may
-    be CasADi symbols, segment times numbers (or symbols, with ``t_max``).
+    This is the predictor of the optimiser (loads and the initial state may
+    be CasADi symbols, segment times numbers, or symbols with ``t_max``) and
+    of the Monte Carlo (any entry an array over cases).  Equal-length
+    segments reuse one set of exponentials, and large numpy calls run in
+    blocks on threads.
 
     Parameters
     ----------
@@ -534,13 +580,31 @@ def final_state(state0, body, schedule, *, second_order=False, t_max=None):
         Include the cosine loss (numpy only).
     t_max : float, optional
         Bound on each segment duration when durations are symbolic.
+    positions : bool, optional
+        If False, skip the displacements and return None for them (see
+        :func:`propagate`).
 
     Returns
     -------
     tuple of 12
         The state at the end of the last segment.
     """
-    state = tuple(state0)
-    for t0, t1, load in schedule:
-        state = propagate(state, body, load, t1 - t0, second_order=second_order, t_max=t_max)
-    return state
+    state0 = tuple(state0)
+    if not positions:
+        state0 = (*state0[:9], 0.0, 0.0, 0.0)
+    durations = [t1 - t0 for t0, t1, _ in schedule]
+
+    def chain(state, body_, loads, _t):
+        cache = {}
+        for duration, load in zip(durations, loads):
+            state = _propagate(state, body_, load, duration, second_order, t_max, positions, cache)
+            if not positions:
+                state = (*state[:9], 0.0, 0.0, 0.0)
+        return state if positions else (*state[:9], None, None, None)
+
+    numeric = not bk.any_casadi(*state0, *body, *(x for _, _, load in schedule for x in load), *durations)
+    if numeric:
+        chunked = _chunked(chain, state0, body, [load for _, _, load in schedule], 0.0)
+        if chunked is not None:
+            return chunked
+    return chain(state0, body, [load for _, _, load in schedule], None)
