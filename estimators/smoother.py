@@ -19,7 +19,6 @@ Särkkä, "Unscented Rauch-Tung-Striebel smoother", IEEE TAC 53(3), 2008).
 
 from __future__ import annotations
 
-import numpy as np
 import scipy.linalg
 
 from .result import Estimate

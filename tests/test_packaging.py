@@ -45,16 +45,16 @@ def test_wheel_installs_and_imports_all_three_packages(tmp_path: Path) -> None:
     _run([sys.executable, "-m", "pip", "install", "--no-deps", "--target", str(target), str(wheels[0])])
 
     probe = textwrap.dedent(
-        f"""
+        """
         import json, sys
         import spinaxis, spinaxis.controllers, spinaxis.estimators, spinaxis.cli
-        print(json.dumps({{
+        print(json.dumps({
             "spinaxis": spinaxis.__file__,
             "controllers": spinaxis.controllers.__file__,
             "estimators": spinaxis.estimators.__file__,
             "version": spinaxis.__version__,
             "scenario_ok": spinaxis.default_scenario().steps == 2001,
-        }}))
+        }))
         """
     )
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}

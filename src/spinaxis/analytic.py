@@ -277,9 +277,7 @@ def _propagate(state, body, load, t, second_order, t_max, positions, cache):
     m = body[4]
     f1, f2, f3 = load[3], load[4], load[5]
     c = _modal(state, body, load)
-    a1, a2, kappa, u1, u2 = c["a1"], c["a2"], c["kappa"], c["u1"], c["u2"]
-    P0, P1, P2, Gamma0 = c["P0"], c["P1"], c["P2"], c["Gamma0"]
-    zP, zM, zR, Om_i = c["zP"], c["zM"], c["zR"], c["Om_i"]
+    P0, P1, P2 = c["P0"], c["P1"], c["P2"]
 
     key = float(t) if not bk.is_casadi(t) and np.ndim(t) == 0 else None
     B = cache.get(key) if key is not None else None
@@ -289,10 +287,12 @@ def _propagate(state, body, load, t, second_order, t_max, positions, cache):
             cache[key] = B
 
     # Rates in the even basis (module notes): p + i q = P0 + P1 S + P2 U.
-    S = bk.real(B.combo([(1.0, [("+", 1), ("-", 1)])]))
-    U = bk.real(B.combo([(1.0, [("+", 1), ("-", 1), ("0", 1)])]))
-    p = p0 + S * (u1 - a1 * q0) + U * (-a1 * u2 - kappa * p0)
-    q = q0 + S * (u2 + a2 * p0) + U * (a2 * u1 - kappa * q0)
+    # S = sin(Omega t)/Omega = e[i Omega, -i Omega] and U = (1 - cos(Omega t))/Omega^2
+    # = e[i Omega, -i Omega, 0] are real, so p and q are the real and
+    # imaginary parts of one combination.
+    rates = B.combo([(P0, [("0", 1)]), (P1, [("+", 1), ("-", 1)]), (P2, [("+", 1), ("-", 1), ("0", 1)])])
+    p = bk.real(rates)
+    q = bk.imag(rates)
     r = bk.constant_like(r0, t)
 
     # Attitude, eqs. (6)-(11): Gamma = e^{-i r0 t} Lambda.
