@@ -290,6 +290,7 @@ class TimeSection(Section):
 from .scenario_dispersion import DispersionsSection, MonteCarloSection, optional_section  # noqa: E402 - needs Section
 from .scenario_estimation import EstimatorSection, SensorsSection  # noqa: E402 - needs Section
 from .scenario_control import ControlSection  # noqa: E402 - needs Section
+from .scenario_loop import LoopSection, TruthSection  # noqa: E402 - needs Section
 
 
 class ScenarioFile(Section):
@@ -305,6 +306,8 @@ class ScenarioFile(Section):
     sensors: SensorsSection | None = optional_section()
     estimator: EstimatorSection | None = optional_section()
     control: ControlSection | None = optional_section()
+    loop: LoopSection | None = optional_section()
+    truth: TruthSection | None = optional_section()
 
     @model_validator(mode="after")
     def _segments_cover_duration(self) -> "ScenarioFile":
