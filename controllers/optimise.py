@@ -46,6 +46,7 @@ __all__ = [
     "solve_transcription",
     "apply_profile",
     "controlled_scenario",
+    "compare_trajectories",
     "truth_final_states",
 ]
 
@@ -213,6 +214,32 @@ def controlled_scenario(scenario: Scenario, result: OptimisationResult) -> Scena
         for a, b, load in apply_profile(scenario.schedule().kernel(), result.profile)
     ]
     return Scenario(scenario.body, Schedule(segments), scenario.initial, scenario.duration, scenario.steps)
+
+
+def compare_trajectories(scenario: Scenario, result: OptimisationResult, model: str = "numeric", t=None, **options):
+    """Time histories with and without the designed control (for the figures).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario that was optimised.
+    result : OptimisationResult
+    model : {"numeric", "analytic", "linear"}, default "numeric"
+        Model of :func:`spinaxis.simulate` (the truth model by default).
+    t : array_like, optional
+        Sample times (default: the scenario's grid).
+    **options
+        Passed to :func:`spinaxis.simulate`.
+
+    Returns
+    -------
+    controlled, uncontrolled : Trajectory
+    """
+    from spinaxis.simulate import simulate
+
+    controlled = simulate(controlled_scenario(scenario, result), model=model, t=t, **options)
+    uncontrolled = simulate(scenario, model=model, t=t, **options)
+    return controlled, uncontrolled
 
 
 # ---------------------------------------------------------------------------

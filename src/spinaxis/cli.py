@@ -352,7 +352,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     Returns
     -------
     int
-        0 on success, 2 on bad input (one ``spinaxis: error:`` line on stderr).
+        0 on success, 2 on bad input (one ``spinaxis: error:`` line on stderr),
+        or the ``exit_code`` attribute of the error when it has one.
     """
     try:
         load_plugins()
@@ -365,7 +366,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             return int(args._run(args))
         except SpinaxisError as exc:
-            return _error(str(exc))
+            status = _error(str(exc))
+            # A subclass may carry its own exit status (3: optimisation failed).
+            return int(getattr(exc, "exit_code", status))
         except OSError as exc:
             if exc.filename is not None:
                 return _error(f"{exc.filename}: {exc.strerror or exc}")

@@ -1,0 +1,46 @@
+"""Demo step of the optimiser (entry point ``spinaxis.demo_steps``).
+
+``spinaxis demo`` calls :func:`step` after the core's closed-form-versus-
+truth comparison: it optimises the scenario, prints the controlled and
+uncontrolled metrics side by side and writes the profile, the summary and
+the figures.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+__all__ = ["step"]
+
+
+def step(out_dir: Path, scenario) -> dict:
+    """Optimise ``scenario`` and write ``optimiser_*`` files into ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir : pathlib.Path
+        Demo output folder (exists).
+    scenario : Scenario
+        The demo's scenario (the embedded default).
+
+    Returns
+    -------
+    dict
+        ``summary`` (the optimiser summary), ``files`` (paths written) and
+        ``report`` (the side-by-side table printed by ``spinaxis demo``).
+    """
+    from . import io
+    from .cli import format_report
+    from .optimise import compare_trajectories, optimise
+    from .plots import write_figures
+
+    out_dir = Path(out_dir)
+    result = optimise(scenario)
+    files = {
+        "profile": io.write_profile_csv(result, out_dir / "optimiser_profile.csv"),
+        "summary": io.write_summary_json(result.summary, out_dir / "optimiser_summary.json"),
+    }
+    controlled, uncontrolled = compare_trajectories(scenario, result)
+    files.update(write_figures(result, controlled, uncontrolled, os.fspath(out_dir), prefix="optimiser_"))
+    return {"summary": io.json_safe(result.summary), "files": files, "report": format_report(result.summary)}
