@@ -426,7 +426,36 @@ def _best_alone(tr: Transcription, name: str) -> tuple[float, str]:
     return float(gv[worst]), tr.labels[rows[worst]][2]
 
 
+def _phase_hint(problem: DesignProblem) -> str:
+    """Hint when the control segments last a multiple of half a spin period.
+
+    A body-fixed torque held for ``k pi / r0`` turns through ``k`` half
+    revolutions, so the inertial impulses of all segments line up on one
+    axis (two per torquer) and the transverse motion cannot be steered in
+    every direction.
+    """
+    if problem.mode != "segments" or problem.r0 == 0.0:
+        return ""
+    half = math.pi / abs(problem.r0)
+    ratio = (problem.duration / problem.segments) / half
+    if round(ratio) >= 1 and abs(ratio - round(ratio)) < 0.05:
+        return (
+            f"; note: each segment lasts {problem.duration / problem.segments:.4g} s, about {round(ratio)} half spin "
+            f"period(s) ({half:.4g} s), so the segment impulses line up in inertial space: choose another number "
+            "of segments"
+        )
+    return ""
+
+
 def _failure(tr: Transcription, out: dict, stage: str = "") -> OptimisationError:
+    error = _failure_without_hint(tr, out, stage)
+    hint = _phase_hint(tr.problem)
+    if hint and error.tolerance is not None:
+        return OptimisationError(str(error) + hint, status=error.status, tolerance=error.tolerance)
+    return error
+
+
+def _failure_without_hint(tr: Transcription, out: dict, stage: str = "") -> OptimisationError:
     problem = tr.problem
     rows = _constraint_rows(tr, out["g"])
     design = problem.design_tolerances

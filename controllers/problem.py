@@ -592,7 +592,7 @@ def _step_response(body5: tuple, state0: tuple, disturbance: tuple, index: int) 
 
 
 def pulse_predictor(problem: DesignProblem, body5: Sequence[float], signs: Sequence[Sequence[float]]) -> ca.Function:
-    """Final state as a function of the pulse switching times (pulse mode).
+    r"""Final state as a function of the pulse switching times (pulse mode).
 
     Parameters
     ----------

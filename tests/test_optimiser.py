@@ -1,0 +1,249 @@
+"""The torque-profile optimiser end to end (issue 3, "Checks").
+
+Independent references: the multiple-shooting baseline (a CasADi integrator
+over the linearised equations, no closed form), the nonlinear truth model
+(``spinaxis.truth.integrate``, run again here rather than read from the
+summary), and the uncontrolled truth run.
+"""
+
+import importlib
+import json
+
+import numpy as np
+import pytest
+
+from spinaxis import truth
+from spinaxis.cli import main
+from spinaxis.controllers import OptimisationError, design_problem, optimise
+from spinaxis.controllers.io import PROFILE_COLUMNS, read_profile_csv, write_profile_csv, write_summary_json
+from spinaxis.controllers.optimise import apply_profile
+from spinaxis.controllers.shooting import solve_multiple_shooting
+from spinaxis.scenario import DEFAULT_SCENARIO_TOML, default_scenario, loads_scenario
+from spinaxis.trajectory import metrics_from_state
+
+SUMMARY_KEYS = {"solver", "status", "iterations", "wall_time_s", "cost", "predicted", "verified", "uncontrolled"}
+
+
+def _scenario(duration=None, rates=None, extra=""):
+    text = DEFAULT_SCENARIO_TOML
+    if duration is not None:
+        text = text.replace("duration = 60.0 ", f"duration = {duration} ")
+    if rates is not None:
+        text = text.replace("rates = [0.01, 0.005, 6.2832]", f"rates = {rates}")
+    return loads_scenario(text + extra)
+
+
+def _truth_metrics(scenario, result, body5):
+    """Terminal metrics of the truth model run here, disturbance plus profile."""
+    schedule = apply_profile(scenario.schedule().kernel(), result.profile)
+    states = truth.integrate(scenario.initial.as_tuple(), body5, schedule, np.array([0.0, scenario.duration]))
+    return metrics_from_state(states[0], states[-1], body5)
+
+
+@pytest.fixture(scope="module")
+def default_result():
+    return optimise(default_scenario())
+
+
+# -- the default scenario -------------------------------------------------------
+
+
+def test_default_scenario_meets_the_tolerances_on_the_truth_model(default_result):
+    scenario = default_scenario()
+    summary = default_result.summary
+    assert SUMMARY_KEYS <= set(summary)
+    assert summary["solver"] == "ipopt" and summary["status"] == "Solve_Succeeded"
+    tolerances = {"coning": 1e-5, "drift": 1e-3, "pointing": 1e-4}
+    verified = _truth_metrics(scenario, default_result, scenario.body.as_tuple())
+    for name, tol in tolerances.items():
+        assert summary["predicted"][name] <= tol
+        assert verified[name] <= tol
+        assert summary["verified"][name] == pytest.approx(float(verified[name]), rel=1e-6)
+
+
+def test_default_scenario_reduces_coning_1000x_and_drift_100x(default_result):
+    summary = default_result.summary
+    assert summary["uncontrolled"]["coning"] / summary["verified"]["coning"] >= 1000.0
+    assert summary["uncontrolled"]["drift"] / summary["verified"]["drift"] >= 100.0
+
+
+def test_profile_respects_the_torque_bounds_and_tiles_the_horizon(default_result):
+    profile = default_result.profile
+    assert profile.shape == (40, 4)
+    assert np.all(np.abs(profile[:, 2:]) <= 50.0)
+    assert profile[0, 0] == 0.0 and profile[-1, 1] == pytest.approx(60.0)
+    np.testing.assert_array_equal(profile[1:, 0], profile[:-1, 1])
+
+
+def test_qp_path_reaches_the_ipopt_optimum(default_result):
+    qp = optimise(default_scenario(), verify=False, solver="qp")
+    assert qp.summary["solver"].startswith("qp")
+    assert qp.summary["iterations"] <= 10  # QP solves
+    assert qp.summary["cost"] == pytest.approx(default_result.summary["cost"], rel=1e-6)
+    np.testing.assert_allclose(qp.profile[:, 2:], default_result.profile[:, 2:], atol=1e-4)
+
+
+def test_warm_start_reaches_the_same_optimum_in_fewer_iterations(default_result):
+    again = optimise(default_scenario(), verify=False, warm_start=default_result)
+    assert again.summary["iterations"] < default_result.summary["iterations"]
+    assert again.summary["cost"] == pytest.approx(default_result.summary["cost"], rel=1e-7)
+    from_rows = optimise(default_scenario(), verify=False, warm_start=default_result.profile)
+    assert from_rows.summary["cost"] == pytest.approx(default_result.summary["cost"], rel=1e-7)
+
+
+# -- the multiple-shooting baseline --------------------------------------------
+
+
+def test_closed_form_and_multiple_shooting_reach_the_same_optimum():
+    scenario = _scenario(duration=15.0, extra="[control]\nsegments = 10\n")
+    closed = optimise(scenario, verify=False)
+    baseline = solve_multiple_shooting(design_problem(scenario))
+    assert baseline["success"]
+    assert baseline["cost"] == pytest.approx(closed.summary["cost"], rel=1e-6)
+    np.testing.assert_allclose(baseline["torques"], closed.decision, atol=1e-4 * 50.0)
+    # The chained closed form inside the NLP (not condensed) is the same problem too.
+    chained = optimise(scenario, verify=False, condensed=False)
+    assert chained.summary["cost"] == pytest.approx(closed.summary["cost"], rel=1e-7)
+
+
+# -- single axis, pulses, fuel, budget -----------------------------------------
+
+
+def test_single_axis_meets_coning_and_drift():
+    scenario = default_scenario()
+    result = optimise(scenario, axes=["x"], segments=240, terminal={"coning": 1e-5, "drift": 1e-3}, solver="qp")
+    assert np.all(result.profile[:, 3] == 0.0)
+    verified = _truth_metrics(scenario, result, scenario.body.as_tuple())
+    assert verified["coning"] <= 1e-5 and verified["drift"] <= 1e-3
+
+
+def test_single_axis_on_half_spin_period_segments_is_infeasible_with_a_hint():
+    # 120 segments of 0.5 s: every segment turns the x torque through half a
+    # revolution, so the inertial impulses line up on one axis.
+    with pytest.raises(OptimisationError, match="half spin") as info:
+        optimise(default_scenario(), axes=["x"], segments=120, solver="qp")
+    assert info.value.tolerance is not None
+
+
+def test_pulse_mode_meets_coning_and_drift():
+    scenario = _scenario(duration=20.0)
+    result = optimise(scenario, mode="pulses", axes=["x"], pulses=2, terminal={"coning": 1e-5, "drift": 1e-3})
+    assert result.summary["mode"] == "pulses" and len(result.pulses) == 2
+    for pulse in result.pulses:
+        assert abs(pulse["torque"]) == 50.0 and 0.0 <= pulse["t_on"] <= pulse["t_off"] <= 20.0
+    assert set(np.unique(np.abs(result.profile[:, 2]))) <= {0.0, 50.0}
+    verified = _truth_metrics(scenario, result, scenario.body.as_tuple())
+    assert verified["coning"] <= 1e-5 and verified["drift"] <= 1e-3
+    uncontrolled = result.summary["uncontrolled"]
+    assert uncontrolled["coning"] / verified["coning"] >= 1000.0
+
+
+def test_fuel_cost_uses_less_fuel_than_the_effort_design(default_result):
+    fuel = optimise(default_scenario(), verify=False, cost="fuel")
+    assert fuel.summary["cost_unit"] == "N m s"
+    assert fuel.summary["cost"] == pytest.approx(fuel.summary["impulse"], rel=1e-12)
+    assert fuel.summary["cost"] < default_result.summary["impulse"]
+    for name, tol in {"coning": 1e-5, "drift": 1e-3, "pointing": 1e-4}.items():
+        assert fuel.summary["predicted"][name] <= tol
+
+
+def test_impulse_budget_is_respected(default_result):
+    budget = 0.9 * default_result.summary["impulse"]
+    result = optimise(default_scenario(), verify=False, impulse_budget=budget)
+    assert result.summary["impulse"] <= budget * (1 + 1e-6)
+    assert result.summary["cost"] >= default_result.summary["cost"]
+
+
+# -- robust design ---------------------------------------------------------------
+
+
+def test_robust_design_meets_the_tolerances_at_the_3_sigma_corners():
+    # No separation nutation: the thrust-offset torque is the disturbance.
+    scenario = _scenario(rates="[0.0, 0.0, 6.2832]")
+    result = optimise(scenario, robust={"inertia": 0.03}, solver="qp")
+    cases = result.summary["robust"]["cases"]
+    assert len(cases) == 9
+    nominal = optimise(scenario, verify=False, solver="qp")
+    assert result.summary["cost"] > nominal.summary["cost"]  # robustness costs effort
+    tolerances = result.problem.tolerances
+    for body5, label in zip(result.problem.bodies, result.problem.labels):
+        if label == "nominal":
+            continue
+        d = scenario.body.inertia
+        assert sorted(np.round(np.array(body5[:3]) / np.array(d), 12)) == sorted(
+            [1.0 + 0.09 if f"D{i + 1}+" in label else 1.0 - 0.09 for i in range(3)]
+        )
+        verified = _truth_metrics(scenario, result, body5)
+        for name, tol in tolerances.items():
+            assert verified[name] <= tol, (label, name)
+
+
+# -- failures --------------------------------------------------------------------
+
+
+def test_an_infeasible_tolerance_gives_a_clear_error():
+    with pytest.raises(OptimisationError) as info:
+        optimise(default_scenario(), terminal={"coning": 1e-5, "drift": 1e-3}, max_torque=[0.2, 0.2])
+    message = str(info.value)
+    assert "\n" not in message
+    assert "Infeasible_Problem_Detected" in message and info.value.status == "Infeasible_Problem_Detected"
+    assert info.value.tolerance in ("coning", "drift") and f"the {info.value.tolerance} tolerance" in message
+    assert info.value.exit_code == 3
+
+
+def test_cli_exits_3_with_one_stderr_line(tmp_path, capsys):
+    path = tmp_path / "tight.toml"
+    path.write_text(
+        "[body]\ninertia = [1000.0, 1000.0, 1600.0]\nmass = 1200.0\n[control]\nmax_torque = [0.2, 0.2]\n",
+        encoding="utf-8",
+    )
+    status = main(["optimise", str(path), "--out", str(tmp_path / "p.csv"), "--summary", str(tmp_path / "s.json")])
+    captured = capsys.readouterr()
+    assert status == 3
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("spinaxis: error: optimisation failed")
+    assert "tolerance" in lines[0] and "Traceback" not in captured.err
+    assert not (tmp_path / "p.csv").exists()
+
+
+def test_truth_model_corrections_fix_a_model_error(monkeypatch):
+    # The package exports the function optimise, so fetch the module itself.
+    module = importlib.import_module("spinaxis.controllers.optimise")
+    original = module.truth_final_states
+
+    def biased(problem, schedule, **options):  # the "truth" drifts 3e-4 m/s more along v1
+        finals = original(problem, schedule, **options)
+        return [f + np.r_[np.zeros(6), 3e-4, np.zeros(5)] for f in finals]
+
+    monkeypatch.setattr(module, "truth_final_states", biased)
+    result = optimise(default_scenario(), solver="qp")
+    assert result.summary["corrections"] >= 1
+    assert result.summary["verified"]["drift"] <= 1e-3
+    with pytest.raises(OptimisationError, match="truth model") as info:
+        optimise(default_scenario(), solver="qp", corrections=0)
+    assert info.value.status == "verification_failed" and info.value.tolerance == "drift"
+    assert info.value.result is not None
+
+
+# -- files -----------------------------------------------------------------------
+
+
+def test_profile_and_summary_files(tmp_path, default_result):
+    csv_path = write_profile_csv(default_result, tmp_path / "profile.csv")
+    with open(csv_path, encoding="utf-8") as handle:
+        assert handle.readline().strip() == ",".join(PROFILE_COLUMNS)
+    np.testing.assert_array_equal(read_profile_csv(csv_path), default_result.profile)
+    summary = json.loads(open(write_summary_json(default_result.summary, tmp_path / "s.json"), encoding="utf-8").read())
+    assert SUMMARY_KEYS <= set(summary)
+    assert set(summary["verified"]) == {"coning", "nutation", "pointing", "drift", "vpe"}
+
+
+def test_cli_writes_profile_summary_and_figure(tmp_path, capsys):
+    out, summary, plot = tmp_path / "profile.csv", tmp_path / "summary.json", tmp_path / "fig.png"
+    status = main(["optimise", "--solver", "qp", "--out", str(out), "--summary", str(summary), "--plot", str(plot)])
+    assert status == 0
+    text = capsys.readouterr().out
+    assert "coning" in text and "uncontrolled" in text
+    assert read_profile_csv(out).shape == (40, 4)
+    assert json.loads(summary.read_text(encoding="utf-8"))["status"] == "Solve_Succeeded"
+    assert plot.stat().st_size > 10_000
