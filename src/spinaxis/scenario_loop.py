@@ -72,7 +72,7 @@ class LoopSection(Section):
     delay: Annotated[bool, Strict()] = True
     rate_scale: PositiveReal = 1e-4
     angle_scale: PositiveReal = 1e-3
-    drift_scale: PositiveReal = 1e-3
+    drift_scale: PositiveReal = 1e-2
     torque_scale: PositiveReal = 20.0
 
     @model_validator(mode="after")

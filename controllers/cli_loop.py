@@ -1,0 +1,112 @@
+"""``spinaxis closed-loop`` and the closed-loop demo step (entry points in pyproject.toml).
+
+Only argument parsing and printing; the work is done by
+:func:`spinaxis.controllers.loop.closed_loop`.  Bad input (an invalid
+``[loop]`` or ``[truth]`` value) raises a :class:`~spinaxis.errors.SpinaxisError`,
+which the core CLI reports in one line with exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from spinaxis.cli import Command
+from spinaxis.scenario import default_scenario, load_scenario
+from spinaxis.scenario_loop import CONTROLLERS
+
+__all__ = ["COMMAND", "demo_step", "format_metrics"]
+
+
+def _arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scenario", nargs="?", metavar="SCENARIO",
+                        help="scenario TOML file (default: the embedded default scenario)")
+    parser.add_argument("--controller", choices=CONTROLLERS, default=None,
+                        help="overrides loop.controller (default: the scenario's, else mpc)")
+    parser.add_argument("--seed", type=int, default=0, metavar="K", help="seed of the sensor noise (default 0)")
+    parser.add_argument("--out", default="run.csv", metavar="CSV", help="time series (default run.csv)")
+    parser.add_argument("--summary", default="summary.json", metavar="JSON",
+                        help="terminal metrics, effort, NEES, LQR poles and margins (default summary.json)")
+    parser.add_argument("--plot", metavar="PNG", help="also write a figure")
+
+
+def format_metrics(summary: dict) -> str:
+    """One line per terminal metric: controlled, uncontrolled and the reduction."""
+    lines = [f"{'metric':<10} {'closed loop':>12} {'uncontrolled':>13} {'reduction':>10}"]
+    for name, value in summary["terminal"].items():
+        unc = summary.get("uncontrolled", {}).get(name)
+        red = summary.get("reduction", {}).get(name)
+        lines.append(f"{name:<10} {value:>12.3e} {unc if unc is None else format(unc, '13.3e'):>13} "
+                     f"{'-' if red is None else format(red, '9.1f') + 'x':>10}")
+    return "\n".join(lines)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from .loop import closed_loop
+    from .loop_io import write_run, write_summary
+
+    scenario = default_scenario() if args.scenario is None else load_scenario(args.scenario)
+    result = closed_loop(scenario, args.controller, seed=args.seed)
+    write_run(result, args.out)
+    write_summary(result, args.summary)
+    if args.plot:
+        from .loop_plots import closed_loop_figure
+
+        closed_loop_figure([result], args.plot)
+    s = result.summary
+    print(f"closed loop ({s['controller']}), {s['periods']} periods at {s['control_rate_Hz']:g} Hz, "
+          f"{s['real_time_factor']:.1f}x real time")
+    print(format_metrics(s))
+    print(f"peak torque {s['peak_torque_Nm']:.3g} N m, effort {s['control_effort_Nms']:.4g} N m s, "
+          f"final NEES {s['nees_final']:.3g} (n = {s['nees_dof']})")
+    print(f"wrote {args.out}, {args.summary}" + (f", {args.plot}" if args.plot else ""))
+    return 0
+
+
+COMMAND = Command(
+    name="closed-loop",
+    help="fly a scenario in closed loop (truth plant, sensors, kf, MPC/LQR/open loop, actuators)",
+    description="Closed-loop simulation against the [truth] plant: nonlinear truth model, noisy "
+    "sensors, the kf, an MPC, LQR or open-loop controller and saturating (optionally on-off) "
+    "torquers with one control period of delay.",
+    epilog="Outputs: run.csv (truth state, est_<name>, cmd_M1,cmd_M2,app_M1,app_M2) and "
+    "summary.json (true terminal metrics, effort, peak torque, final NEES, LQR poles and margins).",
+    add_arguments=_arguments,
+    run=_run,
+)
+
+
+def demo_step(out_dir: Path, scenario) -> dict:
+    """Demo: the scenario closed loop with MPC, beside the open-loop profile.
+
+    Parameters
+    ----------
+    out_dir : pathlib.Path
+        Folder for ``closed_loop_mpc.csv`` and ``closed_loop.png``.
+    scenario : spinaxis.scenario.Scenario
+
+    Returns
+    -------
+    dict
+        ``mpc`` and ``open`` terminal metrics and a ``report`` string.
+    """
+    from .loop import closed_loop
+    from .loop_io import write_run
+    from .loop_plots import closed_loop_figure
+
+    out_dir = Path(out_dir)
+    mpc = closed_loop(scenario, "mpc", seed=0)
+    opened = closed_loop(scenario, "open", seed=0, uncontrolled=False)
+    write_run(mpc, out_dir / "closed_loop_mpc.csv")
+    closed_loop_figure([mpc, opened], out_dir / "closed_loop.png", labels=["mpc", "open loop"])
+    lines = ["closed loop (truth plant, kf, 5 Hz): MPC beside the open-loop profile",
+             f"{'metric':<10} {'mpc':>11} {'open loop':>11} {'uncontrolled':>13}"]
+    for name, value in mpc.summary["terminal"].items():
+        lines.append(f"{name:<10} {value:>11.3e} {opened.summary['terminal'][name]:>11.3e} "
+                     f"{mpc.summary['uncontrolled'][name]:>13.3e}")
+    return {
+        "mpc": mpc.summary["terminal"],
+        "open": opened.summary["terminal"],
+        "uncontrolled": mpc.summary["uncontrolled"],
+        "report": "\n".join(lines),
+    }

@@ -1,0 +1,102 @@
+"""Files of the closed loop: ``run.csv`` and ``summary.json``.
+
+``run.csv`` has the header ``t,p,q,r,psi,phi,theta,vx,vy,vz,x,y,z`` (truth
+state; s, rad/s, rad, m/s, m), then ``est_<name>`` for each estimated
+quantity, then ``cmd_M1,cmd_M2,app_M1,app_M2`` (N m).  ``app_*`` is the
+control torque (without the disturbance) applied from that row to the next,
+so the plant can be re-integrated from the file with the ``[truth]`` loads.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from spinaxis.errors import InputFileError
+
+from .loop import ClosedLoopResult
+
+__all__ = ["write_run", "read_run", "write_summary"]
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, (float, np.floating)):
+        value = float(value)
+        return value if math.isfinite(value) else None
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_json_safe(v) for v in value]
+    return value
+
+
+def write_run(result: ClosedLoopResult, path: str | os.PathLike[str]) -> Path:
+    """Write ``run.csv`` (``repr`` floats, round-trip exact).
+
+    Parameters
+    ----------
+    result : ClosedLoopResult
+    path : str or path-like
+
+    Returns
+    -------
+    Path
+    """
+    path = Path(path)
+    table = result.table()
+    with open(path, "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(result.columns)
+        for row in table:
+            writer.writerow([repr(float(v)) for v in row])
+    return path
+
+
+def read_run(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
+    """Read a ``run.csv`` back into ``{column: array}``.
+
+    Raises
+    ------
+    InputFileError
+        A field that is not a finite number (line and column named).
+    """
+    path = Path(path)
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    header = rows[0]
+    data = np.empty((len(rows) - 1, len(header)))
+    for i, row in enumerate(rows[1:], start=2):
+        for j, text in enumerate(row):
+            try:
+                value = float(text)
+            except ValueError:
+                raise InputFileError(str(path), i, j + 1, f"{header[j]}: {text!r} is not a number") from None
+            if not math.isfinite(value):
+                raise InputFileError(str(path), i, j + 1, f"{header[j]}: {text!r} is not finite")
+            data[i - 2, j] = value
+    return {name: data[:, j] for j, name in enumerate(header)}
+
+
+def write_summary(result: ClosedLoopResult, path: str | os.PathLike[str]) -> Path:
+    """Write ``summary.json`` (non-finite values as null).
+
+    Parameters
+    ----------
+    result : ClosedLoopResult
+    path : str or path-like
+
+    Returns
+    -------
+    Path
+    """
+    path = Path(path)
+    path.write_text(json.dumps(_json_safe(result.summary), indent=2) + "\n")
+    return path

@@ -1,0 +1,239 @@
+r"""Nutation and drift LQR designed with python-control on the linear model.
+
+Design model
+    The (p, q, psi, phi, Re u, Im u) block of :func:`spinaxis.linear.matrices`
+    (MODEL.md, "The same model as a linear time-invariant system"), inputs
+    ``M1, M2``, with ``u`` replaced by the drift error ``delta u`` of
+    :mod:`spinaxis.controllers.regulation` (same ``A``; the force input
+    drops out).  The block is closed: ``rho``, ``v3`` and ``x3`` do not feed
+    back, so nothing is lost by leaving them out.
+
+Gains
+    * ``K`` (continuous): :func:`control.lqr` with the Bryson weights
+      ``Q = diag(1/scale^2)``, ``R = I/torque_scale^2``; it must make every
+      eigenvalue of ``A - B K`` have a negative real part.
+    * ``Kd`` (sampled, used in the loop): :func:`control.dlqr` on the exact
+      zero-order-hold model over one control period
+      (:func:`spinaxis.linear.discretise`) with ``Q dt, R dt``.  With the
+      one-period computation delay the command computed at ``t_k`` is
+      ``M = -M_d - Kd x(t_{k+1}|t_k)``, the state predicted over the
+      committed command: the optimal delayed-input LQR.
+
+Checks written into the summary
+    closed-loop poles (continuous, and discrete with the delay), loop-at-a-time
+    gain and phase margins (:func:`control.stability_margins`) of each
+    torque channel with the other loop closed, and the peak sensitivity from
+    :func:`control.frequency_response`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import control
+import numpy as np
+
+from spinaxis.errors import ModelError
+
+from .regulation import Regulation
+
+__all__ = ["LQRDesign", "design_lqr", "LQRController"]
+
+
+def _finite(value: float) -> float | None:
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def _margins(system, omega: np.ndarray) -> dict[str, Any]:
+    gm, pm, sm, wpc, wgc, wms = control.stability_margins(system)
+    resp = control.frequency_response(system, omega)
+    loop = np.asarray(resp.complex).reshape(-1)
+    sensitivity = np.abs(1.0 / (1.0 + loop))
+    gain_db = 20.0 * math.log10(gm) if gm and math.isfinite(gm) and gm > 0 else None
+    return {
+        "gain_margin": _finite(gm),
+        "gain_margin_db": gain_db,
+        "phase_margin_deg": _finite(pm),
+        "stability_margin": _finite(sm),
+        "phase_crossover_rad_s": _finite(wpc),
+        "gain_crossover_rad_s": _finite(wgc),
+        "peak_sensitivity": float(np.max(sensitivity)),
+    }
+
+
+def _loop_at_a_time(a, b, k, dt=None) -> list:
+    """Loop transfer of each channel with the other closed (state feedback broken at the input)."""
+    systems = []
+    for j in range(2):
+        other = 1 - j
+        acl = a - b[:, [other]] @ k[[other], :]
+        sys = control.ss(acl, b[:, [j]], k[[j], :], np.zeros((1, 1)), *(() if dt is None else (dt,)))
+        systems.append(sys)
+    return systems
+
+
+class LQRDesign:
+    """The LQR gains of a scenario and their checks.
+
+    Parameters
+    ----------
+    regulation : Regulation
+        Model, weights and drift reference.
+    period : float
+        Control period, s.
+    delay : bool
+        Whether the loop has one period of computation delay.
+
+    Attributes
+    ----------
+    A, B : ndarray, shapes (6, 6), (6, 2)
+        Continuous design model.
+    K : ndarray, shape (2, 6)
+        Continuous gain from :func:`control.lqr`, N m per regulated unit.
+    F, G : ndarray, shapes (6, 6), (6, 2)
+        Exact discretisation over ``period``.
+    Kd : ndarray, shape (2, 6)
+        Sampled gain from :func:`control.dlqr`, used by :class:`LQRController`.
+    poles : ndarray, shape (6,)
+        Eigenvalues of ``A - B K``, 1/s.
+    discrete_poles : ndarray
+        Eigenvalues of the sampled closed loop (8 with the delay: the state
+        and the committed command), on the z plane.
+    """
+
+    def __init__(self, regulation: Regulation, period: float, delay: bool = True) -> None:
+        self.regulation = regulation
+        self.period = float(period)
+        self.delay = bool(delay)
+        self.A, self.B = regulation.linear_model()
+        Q, R = regulation.Q, regulation.R
+        K, _S, poles = control.lqr(self.A, self.B, Q, R)
+        self.K = np.asarray(K, dtype=float)
+        self.poles = np.asarray(poles)
+        self.F, self.G = regulation.discrete_model(self.period)
+        Kd, _Sd, _ = control.dlqr(self.F, self.G, Q * self.period, R * self.period)
+        self.Kd = np.asarray(Kd, dtype=float)
+        if self.delay:
+            top = np.hstack([self.F, self.G])
+            bottom = np.hstack([-self.Kd @ self.F, -self.Kd @ self.G])
+            self.discrete_poles = np.linalg.eigvals(np.vstack([top, bottom]))
+        else:
+            self.discrete_poles = np.linalg.eigvals(self.F - self.G @ self.Kd)
+
+    @property
+    def stable(self) -> bool:
+        """All continuous poles in the open left half plane and all sampled poles inside |z| < 1."""
+        return bool(np.all(self.poles.real < 0.0) and np.all(np.abs(self.discrete_poles) < 1.0))
+
+    def summary(self) -> dict[str, Any]:
+        """Poles, margins and gains as plain JSON values.
+
+        Returns
+        -------
+        dict
+            ``poles`` (continuous, ``[re, im]`` 1/s), ``discrete_poles``
+            (``[re, im]``) and ``discrete_pole_radius``, ``margins``
+            (continuous loop-at-a-time per channel ``M1``, ``M2``),
+            ``discrete_margins`` (sampled loop with the delay), ``K``, ``Kd``.
+        """
+        nyquist = math.pi / self.period
+        omega = np.logspace(-3, math.log10(nyquist) + 1.0, 600)
+        cont = {name: _margins(sys, omega) for name, sys in zip(("M1", "M2"), _loop_at_a_time(self.A, self.B, self.K))}
+        # Sampled loop with the delay: x+ = F x + G u_prev, u_prev+ = u; u = -Kd (F x + G u_prev).
+        if self.delay:
+            a = np.block([[self.F, self.G], [np.zeros((2, 6)), np.zeros((2, 2))]])
+            b = np.vstack([np.zeros((6, 2)), np.eye(2)])
+            k = np.hstack([self.Kd @ self.F, self.Kd @ self.G])
+        else:
+            a, b, k = self.F, self.G, self.Kd
+        disc = {
+            name: _margins(sys, omega[omega < nyquist])
+            for name, sys in zip(("M1", "M2"), _loop_at_a_time(a, b, k, self.period))
+        }
+        return {
+            "poles": [[float(p.real), float(p.imag)] for p in self.poles],
+            "discrete_poles": [[float(p.real), float(p.imag)] for p in self.discrete_poles],
+            "discrete_pole_radius": float(np.max(np.abs(self.discrete_poles))),
+            "margins": cont,
+            "discrete_margins": disc,
+            "K": self.K.tolist(),
+            "Kd": self.Kd.tolist(),
+            "stable": self.stable,
+        }
+
+
+def design_lqr(regulation: Regulation, period: float, delay: bool = True) -> LQRDesign:
+    """Design the LQR (see the module notes).
+
+    Parameters
+    ----------
+    regulation : Regulation
+    period : float
+        Control period, s.
+    delay : bool, default True
+
+    Returns
+    -------
+    LQRDesign
+
+    Raises
+    ------
+    ModelError
+        If a gain does not stabilise its design model.
+    """
+    design = LQRDesign(regulation, period, delay)
+    if not design.stable:
+        raise ModelError(
+            "the LQR design does not stabilise the linear model: continuous poles "
+            f"{np.round(design.poles, 6).tolist()}, sampled pole radius "
+            f"{float(np.max(np.abs(design.discrete_poles))):.6f}"
+        )
+    return design
+
+
+class LQRController:
+    """Sampled LQR ``M = -M_d - Kd x`` on the estimate (see the module notes).
+
+    Parameters
+    ----------
+    design : LQRDesign
+    """
+
+    name = "lqr"
+
+    def __init__(self, design: LQRDesign) -> None:
+        self.design = design
+        self.regulation = design.regulation
+
+    def command(self, t: float, nav12, disturbance, applied) -> np.ndarray:
+        """Torque command computed at ``t`` from the navigation state.
+
+        Parameters
+        ----------
+        t : float
+            Time of the estimate, s.
+        nav12 : sequence of 12 float
+            The controller's state estimate (never the truth).
+        disturbance : sequence of 2 float
+            Estimated disturbance torque ``M1, M2``, N m.
+        applied : sequence of 2 float
+            Mean control torque already committed over ``[t, t + period)``
+            (used only with the delay), N m.
+
+        Returns
+        -------
+        ndarray, shape (2,)
+            Control torque, N m (before saturation).
+        """
+        d = self.design
+        x = self.regulation.error(nav12, t)
+        md = np.asarray(disturbance, dtype=float)
+        if d.delay:
+            x = d.F @ x + d.G @ (np.asarray(applied, dtype=float) + md)
+        return -md - d.Kd @ x
+
+    def summary(self) -> dict[str, Any]:
+        """:meth:`LQRDesign.summary`."""
+        return self.design.summary()

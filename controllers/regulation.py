@@ -1,0 +1,139 @@
+r"""What the MPC and the LQR regulate: coning, attitude and the drift error.
+
+Both controllers drive the same six quantities to zero,
+
+.. math::
+
+    x_6 = (p,\ q,\ \psi,\ \phi,\ \operatorname{Re}\delta u,\ \operatorname{Im}\delta u),
+
+with the torque at its equilibrium ``M = -M_d`` (the estimated disturbance
+cancelled).  ``delta u`` is the **drift error** in the frame turning with
+theta (MODEL.md, "The same model as a linear time-invariant system"):
+
+.. math::
+
+    e_w(t) = w(t) - w_0 - \left(w_f(t) - w_f(T)\right),\qquad
+    w_f(t) = \frac{e^{i\theta_0}}{m}\int_0^t f(\tau)\, e^{i r_0 \tau}\, d\tau,
+    \qquad \delta u = e^{-i\theta} e_w,
+
+where ``w = v1 + i v2`` is the inertial transverse velocity, ``f = f1 + i f2``
+the body-fixed transverse force of the model's loads and ``T`` the duration.
+``w_f`` is the velocity the force gives with the spin axis held on the
+inertial z axis (seed eq. (13) with ``Gamma = 0``).  With MODEL.md's
+``w' = (e^{i theta}/m)(f - i f3 Gamma)``, ``e_w' = -i f3 e^{i theta} Gamma / m``,
+so ``delta u' = -i r0 delta u - i f3 Gamma / m``: the LTI ``u`` block without
+its force input, and ``e_w(T) = w(T) - w_0`` is exactly the terminal drift
+of :func:`spinaxis.trajectory.metrics_from_state`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from spinaxis import linear
+from spinaxis.errors import ModelError
+
+__all__ = ["REGULATED", "Regulation"]
+
+#: Names of the regulated quantities, in order.
+REGULATED = ("p", "q", "psi", "phi", "du_re", "du_im")
+
+
+class Regulation:
+    """Drift reference and weights shared by the MPC and the LQR.
+
+    Parameters
+    ----------
+    body5 : sequence of 5 float
+        Model body ``D1, D2, D3, lam, mass`` (kg m^2, N m s, kg).
+    state0 : sequence of 12 float
+        Model initial state (``r0 = state0[2]``, ``theta0 = state0[5]``,
+        ``w0 = v1 + i v2``).
+    schedule : sequence of (t_start, t_end, load6)
+        The model's loads (forces used for ``w_f``), covering ``[0, T]``.
+    scales : sequence of 4 float
+        Bryson scales of rates (rad/s), angles (rad), drift (m/s) and
+        torque (N m).
+
+    Attributes
+    ----------
+    Q : ndarray, shape (6, 6)
+        State weight ``diag(1/scale^2)`` on :data:`REGULATED`.
+    R : ndarray, shape (2, 2)
+        Torque weight ``I / torque_scale^2``.
+    """
+
+    def __init__(self, body5, state0, schedule, scales) -> None:
+        self.body5 = tuple(float(v) for v in body5)
+        self.state0 = tuple(float(v) for v in state0)
+        self.schedule = [(float(a), float(b), tuple(float(v) for v in ld)) for a, b, ld in schedule]
+        self.r0 = self.state0[2]
+        self.theta0 = self.state0[5]
+        self.duration = self.schedule[-1][1]
+        self.w0 = complex(self.state0[6], self.state0[7])
+        rate, angle, drift, torque = (float(s) for s in scales)
+        if not all(math.isfinite(s) and s > 0 for s in (rate, angle, drift, torque)):
+            raise ModelError(f"loop scales: must be finite and > 0, got {scales!r}")
+        self.Q = np.diag(1.0 / np.array([rate, rate, angle, angle, drift, drift]) ** 2)
+        self.R = np.eye(2) / torque**2
+        self._wf_end = self.force_velocity(self.duration)
+
+    def force_velocity(self, t: float) -> complex:
+        """``w_f(t)``, m/s: velocity from the transverse force with ``Gamma = 0``."""
+        total = 0j
+        r0 = self.r0
+        for a, b, load in self.schedule:
+            if t <= a:
+                break
+            hi = min(t, b)
+            f = complex(load[3], load[4])
+            if r0 != 0.0:
+                integral = (np.exp(1j * r0 * hi) - np.exp(1j * r0 * a)) / (1j * r0)
+            else:
+                integral = hi - a
+            total += f * integral
+        return complex(np.exp(1j * self.theta0) * total / self.body5[4])
+
+    def drift_offset(self, t: float) -> complex:
+        """``w_0 + w_f(t) - w_f(T)``: the inertial velocity the drift error is taken from, m/s."""
+        return self.w0 + self.force_velocity(t) - self._wf_end
+
+    def error(self, state12, t: float) -> np.ndarray:
+        """Regulated quantities :data:`REGULATED` of a 12-state at time ``t``.
+
+        Parameters
+        ----------
+        state12 : sequence of 12 float
+            ``p, q, r, psi, phi, theta, v1, v2, ...`` (rad/s, rad, m/s).
+        t : float
+            Time, s.
+
+        Returns
+        -------
+        ndarray, shape (6,)
+        """
+        s = state12
+        e_w = complex(s[6], s[7]) - self.drift_offset(t)
+        du = np.exp(-1j * s[5]) * e_w
+        return np.array([s[0], s[1], s[3], s[4], du.real, du.imag], dtype=float)
+
+    def linear_model(self) -> tuple[np.ndarray, np.ndarray]:
+        """Continuous ``(A6, B6)`` of :data:`REGULATED` with inputs ``M1, M2``.
+
+        The (p, q, psi, phi, Re u, Im u) block of
+        :func:`spinaxis.linear.matrices` on the first load segment (its
+        ``f3`` couples ``Gamma`` into ``u``); the force input is dropped
+        (it is absorbed by the drift reference, see the module notes).
+        The block is closed: ``rho``, ``v3``, ``x3`` do not feed back.
+        """
+        load = self.schedule[0][2]
+        a, b = linear.matrices(self.body5, self.r0, (0.0, 0.0, 0.0, load[3], load[4], load[5]))
+        return a[:6, :6].copy(), b[:6, :2].copy()
+
+    def discrete_model(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Exact zero-order-hold ``(F6, G6)`` over ``dt`` s (:func:`spinaxis.linear.discretise`)."""
+        load = self.schedule[0][2]
+        f, g = linear.discretise(self.body5, self.r0, (0.0, 0.0, 0.0, load[3], load[4], load[5]), dt)
+        return f[:6, :6].copy(), g[:6, :2].copy()
