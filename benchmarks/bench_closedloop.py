@@ -1,0 +1,91 @@
+"""Benchmark the closed loop: wall time per simulated second, MPC solve times.
+
+Runs the default scenario (with the mismatched ``[truth]`` plant of the
+tests) closed loop at 5 Hz with the MPC and with the LQR, and measures
+
+* wall time per simulated second of each loop (goal: MPC >= 20x faster
+  than real time, i.e. <= 0.05 s of wall time per simulated second);
+* the MPC's QP solve time per control period (median, max);
+* the baseline measured in the same run: the loop with the controller
+  disabled (truth plant, sensors and kf only), so the controller's own share
+  is visible.
+
+Usage: ``python benchmarks/bench_closedloop.py [--quick] [--out PATH]``;
+JSON goes to ``benchmarks/results/closedloop.json`` by default.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+from spinaxis.scenario import DEFAULT_SCENARIO_TOML, loads_scenario
+from spinaxis.controllers.loop import closed_loop
+
+TRUTH = "[truth]\ninertia = [1030.0, 970.0, 1648.0]\ntorque = [20.7, 0.0, 0.0]\n"
+GOAL_REAL_TIME = 20.0
+
+
+def _run(scenario, kind: str, repeats: int) -> dict:
+    best = None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        res = closed_loop(scenario, kind, seed=0, uncontrolled=False)
+        wall = time.perf_counter() - start
+        if best is None or wall < best[0]:
+            best = (wall, res)
+    wall, res = best
+    out = {
+        "wall_s": wall,
+        "simulated_s": scenario.duration,
+        "wall_per_simulated_s": wall / scenario.duration,
+        "real_time_factor": scenario.duration / wall,
+        "periods": res.summary["periods"],
+        "terminal": res.summary["terminal"],
+    }
+    cs = res.summary["controller_summary"]
+    if kind == "mpc":
+        out["solve_time_median_s"] = cs["solve_time_median_s"]
+        out["solve_time_max_s"] = cs["solve_time_max_s"]
+        out["solves"] = cs["solves"]
+    return out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="10 s of flight, one repeat")
+    parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "closedloop.json"))
+    args = parser.parse_args(argv)
+    duration = 10.0 if args.quick else 60.0
+    repeats = 1 if args.quick else 3
+    toml = DEFAULT_SCENARIO_TOML.replace("duration = 60.0", f"duration = {duration}") + TRUTH
+    scenario = loads_scenario(toml)
+    closed_loop(scenario, "mpc", seed=0, uncontrolled=False, control_rate=5.0)  # warm-up (imports, CasADi)
+    results = {kind: _run(scenario, kind, repeats) for kind in ("none", "lqr", "mpc")}
+    factor = results["mpc"]["real_time_factor"]
+    goals = {"mpc_real_time_factor": {"goal": GOAL_REAL_TIME, "measured": factor, "pass": factor >= GOAL_REAL_TIME}}
+    data = {
+        "meta": {"quick": args.quick, "python": platform.python_version(), "machine": platform.machine(),
+                 "repeats": repeats},
+        "settings": {"control_rate_Hz": 5.0, "duration_s": duration, "horizon": 20, "truth": TRUTH.strip()},
+        "loops": results,
+        "goals": goals,
+    }
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(data, indent=2) + "\n")
+    for kind, r in results.items():
+        extra = ""
+        if kind == "mpc":
+            extra = f", QP solve median {1e3 * r['solve_time_median_s']:.2f} ms, max {1e3 * r['solve_time_max_s']:.2f} ms"
+        print(f"{kind:>5}: {r['wall_per_simulated_s'] * 1e3:.1f} ms wall per simulated s "
+              f"({r['real_time_factor']:.1f}x real time){extra}")
+    print(f"MPC at 5 Hz: {factor:.1f}x real time (goal {GOAL_REAL_TIME:g}x): {'PASS' if goals['mpc_real_time_factor']['pass'] else 'FAIL'}")
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
