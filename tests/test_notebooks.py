@@ -30,6 +30,7 @@ NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
 EXPECTED_FIGURES = {
     "01_closed_form_vs_numerical.ipynb": 3,
     "03_state_estimation.ipynb": 6,
+    "04_closed_loop.ipynb": 3,
 }
 
 _CHECK_KERNEL = "import sys, json; print(json.dumps(sys.executable))"
