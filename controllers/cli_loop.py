@@ -110,3 +110,7 @@ def demo_step(out_dir: Path, scenario) -> dict:
         "uncontrolled": mpc.summary["uncontrolled"],
         "report": "\n".join(lines),
     }
+
+
+#: Run after the optimiser's demo step (see spinaxis.demo.demo_steps).
+demo_step.order = 90

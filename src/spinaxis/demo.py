@@ -135,10 +135,19 @@ DEMO_GROUP = "spinaxis.demo_steps"
 
 
 def demo_steps() -> list[tuple[str, Any]]:
-    """The demo steps installed under :data:`DEMO_GROUP`, sorted by name."""
+    """The demo steps installed under :data:`DEMO_GROUP`, in their order.
+
+    Returns
+    -------
+    list of (str, callable)
+        Name and step, sorted by the step's ``order`` attribute, then name.
+    """
     from importlib.metadata import entry_points
 
-    return [(ep.name, ep.load()) for ep in sorted(entry_points(group=DEMO_GROUP), key=lambda e: e.name)]
+    steps = [(ep.name, ep.load()) for ep in entry_points(group=DEMO_GROUP)]
+    # A step may carry an integer ``order`` (default 50) to run before or
+    # after others, e.g. the closed loop after the optimiser it builds on.
+    return sorted(steps, key=lambda item: (getattr(item[1], "order", 50), item[0]))
 
 
 def _fmt(value: Any) -> str:
