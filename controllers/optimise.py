@@ -30,7 +30,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from spinaxis import analytic, truth
+from spinaxis import truth
 from spinaxis.errors import ModelError
 from spinaxis.scenario import Scenario
 from spinaxis.trajectory import metrics_from_state
@@ -46,8 +46,9 @@ __all__ = [
     "solve_transcription",
     "apply_profile",
     "controlled_scenario",
-    "compare_trajectories",
     "truth_final_states",
+    "evaluate_profile",
+    "compare_trajectories",
 ]
 
 #: CasADi conic plugins accepted by the QP path, with the options that silence them.
@@ -110,9 +111,9 @@ class OptimisationResult:
     pulses: list | None = None
     solver_state: dict = dataclasses.field(default_factory=dict, repr=False)
 
-    def schedule(self, body_index: int = 0) -> list:
-        """Kernel schedule ``(t_start, t_end, load6)`` of disturbance plus control."""
-        del body_index  # the loads are the same for every body
+    def schedule(self) -> list:
+        """Kernel schedule ``(t_start, t_end, load6)`` of disturbance plus control
+        (the same for every body of a robust problem)."""
         return apply_profile(self.problem.disturbance, self.profile)
 
 
@@ -408,10 +409,15 @@ def _constraint_rows(tr: Transcription, g: np.ndarray) -> list[tuple[str, str, f
     return [(lab[1], lab[2], float(v)) for lab, v in zip(tr.labels, g) if lab[0] == "terminal"]
 
 
-def _best_alone(tr: Transcription, name: str) -> tuple[float, str]:
-    """Smallest achievable value of one metric (worst body) within the bounds and budget."""
+def _best_value(tr: Transcription, name: str, others: bool = False) -> tuple[float, str, bool]:
+    """Smallest achievable ``|e|^2`` of one metric (worst body) within the
+    bounds and budget, and with the other tolerances met when ``others``.
+
+    Returns the value, the body label and whether the solve succeeded.
+    """
     rows = [i for i, lab in enumerate(tr.labels) if lab[0] == "terminal" and lab[1] == name]
-    keep = [i for i, lab in enumerate(tr.labels) if lab[0] in ("slack", "order", "budget")]
+    kinds = ("slack", "order", "budget", "lifted")
+    keep = [i for i, lab in enumerate(tr.labels) if lab[0] in kinds or (others and lab[0] == "terminal" and lab[1] != name)]
     g = tr.nlp["g"]
     t = type(tr.nlp["x"]).sym("t")
     x = ca.vertcat(tr.nlp["x"], t)
@@ -420,29 +426,39 @@ def _best_alone(tr: Transcription, name: str) -> tuple[float, str]:
     S = ca.nlpsol("diagnose", "ipopt", nlp, dict(IPOPT_OPTIONS, **{"ipopt.max_iter": 500}))
     lbg = np.r_[tr.lbg[keep], -np.inf * np.ones(len(rows))]
     ubg = np.r_[tr.ubg[keep], np.zeros(len(rows))]
-    sol = S(x0=np.r_[tr.x0, 1.0], lbx=np.r_[tr.lbx, 0.0], ubx=np.r_[tr.ubx, np.inf], lbg=lbg, ubg=ubg, p=tr.parameters())
+    start = np.r_[tr.x0, float(np.max(np.r_[tr.ubg[rows], 1.0]))]
+    sol = S(x0=start, lbx=np.r_[tr.lbx, 0.0], ubx=np.r_[tr.ubx, np.inf], lbg=lbg, ubg=ubg, p=tr.parameters())
+    ok = bool(S.stats().get("success", False)) or S.stats().get("return_status") == "Solved_To_Acceptable_Level"
     gv = np.array(sol["g"], dtype=float).ravel()[len(keep):] + float(np.array(sol["x"])[-1, 0])
     worst = int(np.argmax(gv))
-    return float(gv[worst]), tr.labels[rows[worst]][2]
+    return float(gv[worst]), tr.labels[rows[worst]][2], ok
 
 
 def _phase_hint(problem: DesignProblem) -> str:
     """Hint when the control segments last a multiple of half a spin period.
 
     A body-fixed torque held for ``k pi / r0`` turns through ``k`` half
-    revolutions, so the inertial impulses of all segments line up on one
-    axis (two per torquer) and the transverse motion cannot be steered in
-    every direction.
+    revolutions: for even ``k`` (whole spin periods) its inertial impulse
+    is zero, for odd ``k`` every segment's impulse lies on the same
+    inertial line, so a single torquer cannot steer the transverse motion
+    in every direction.
     """
     if problem.mode != "segments" or problem.r0 == 0.0:
         return ""
     half = math.pi / abs(problem.r0)
-    ratio = (problem.duration / problem.segments) / half
-    if round(ratio) >= 1 and abs(ratio - round(ratio)) < 0.05:
+    width = problem.duration / problem.segments
+    k = round(width / half)
+    if k < 1 or abs(width / half - k) >= 0.05:
+        return ""
+    if k % 2 == 0:
         return (
-            f"; note: each segment lasts {problem.duration / problem.segments:.4g} s, about {round(ratio)} half spin "
-            f"period(s) ({half:.4g} s), so the segment impulses line up in inertial space: choose another number "
-            "of segments"
+            f"; note: each segment lasts {width:.4g} s, about {k // 2} spin period(s) ({2 * half:.4g} s), so a "
+            "constant body-fixed torque gives almost no inertial impulse: choose another number of segments"
+        )
+    if len(problem.axes) == 1:
+        return (
+            f"; note: each segment lasts {width:.4g} s, about {k} half spin period(s) ({half:.4g} s), so the "
+            "impulses of a single torquer all lie on one inertial line: choose another number of segments"
         )
     return ""
 
@@ -466,22 +482,43 @@ def _failure_without_hint(tr: Transcription, out: dict, stage: str = "") -> Opti
     head = f"optimisation failed{where} ({out['solver']} status {out['status']})"
     if not rows:
         return OptimisationError(f"{head}; no terminal tolerance is set", status=out["status"])
-    alone = []
+    names = list(dict.fromkeys(r[0] for r in rows))
     if problem.mode == "segments":
-        for name in dict.fromkeys(r[0] for r in rows):
-            best, body = _best_alone(tr, name)
-            if best > 1.0 + _FEASIBILITY_SLACK:
+        alone = []
+        for name in names:
+            best, body, ok = _best_value(tr, name)
+            if ok and best > 1.0 + _FEASIBILITY_SLACK:
                 alone.append((best, name, body))
-    if alone:
-        best, name, body = max(alone)
-        unit = TERMINAL_METRICS[name]
-        on = "" if body == "nominal" else f" for the {body} body"
-        return OptimisationError(
-            f"{head}: the {name} tolerance {problem.tolerances[name]:g} {unit} cannot be met{on} with {limits}; "
-            f"the best achievable {name} is {_metric_from_scaled(name, design[name], best):.3g} {unit}",
-            status=out["status"],
-            tolerance=name,
-        )
+        if alone:
+            best, name, body = max(alone)
+            unit = TERMINAL_METRICS[name]
+            on = "" if body == "nominal" else f" for the {body} body"
+            return OptimisationError(
+                f"{head}: the {name} tolerance {problem.tolerances[name]:g} {unit} cannot be met{on} with {limits}; "
+                f"the best achievable {name} is {_metric_from_scaled(name, design[name], best):.3g} {unit}",
+                status=out["status"],
+                tolerance=name,
+            )
+        if len(names) > 1:
+            # Each is feasible alone: name the one that is closest to
+            # feasible once the others hold (the one to relax).
+            together = []
+            for name in names:
+                best, body, ok = _best_value(tr, name, others=True)
+                if ok and best > 1.0 + _FEASIBILITY_SLACK:
+                    together.append((best, name, body))
+            if together:
+                best, name, body = min(together)
+                unit = TERMINAL_METRICS[name]
+                on = "" if body == "nominal" else f" for the {body} body"
+                rest = ", ".join(n for n in names if n != name)
+                return OptimisationError(
+                    f"{head}: the {name} tolerance {problem.tolerances[name]:g} {unit} cannot be met together with "
+                    f"the {rest} tolerance(s){on} with {limits}; with those met, the best achievable {name} is "
+                    f"{_metric_from_scaled(name, design[name], best):.3g} {unit}",
+                    status=out["status"],
+                    tolerance=name,
+                )
     name, body, value = max(rows, key=lambda r: r[2])
     unit = TERMINAL_METRICS[name]
     on = "" if body == "nominal" else f" for the {body} body"
@@ -533,6 +570,41 @@ def truth_final_states(problem: DesignProblem, schedule, **options) -> list[np.n
     """
     t_eval = np.array([0.0, problem.duration])
     return [np.asarray(truth.integrate(problem.state0, body, schedule, t_eval, **options))[-1] for body in problem.bodies]
+
+
+def evaluate_profile(problem: DesignProblem, profile, model: str = "numeric", **options) -> list[dict[str, float]]:
+    """Terminal metrics of a control profile at every body of a problem.
+
+    Use it to check a profile against bodies it was not designed for, for
+    example a nominal design at the corners of a robust problem.
+
+    Parameters
+    ----------
+    problem : DesignProblem
+        Its bodies, initial state and disturbance are used.
+    profile : OptimisationResult or array_like, shape (n, 4)
+        Rows ``t_start, t_end, M1, M2``.
+    model : {"numeric", "analytic"}, default "numeric"
+        Truth model (:func:`spinaxis.truth.integrate`) or closed form.
+    **options
+        Truth-model options (``rtol``, ``atol``...).
+
+    Returns
+    -------
+    list of dict
+        One metric dict per body (:func:`spinaxis.trajectory.metrics_from_state`).
+    """
+    from spinaxis import analytic
+
+    rows = np.asarray(getattr(profile, "profile", profile), dtype=float)
+    schedule = apply_profile(problem.disturbance, rows)
+    if model == "numeric":
+        finals = truth_final_states(problem, schedule, **options)
+    elif model == "analytic":
+        finals = [np.array(analytic.final_state(problem.state0, body, schedule), dtype=float) for body in problem.bodies]
+    else:
+        raise ModelError(f"model: must be 'numeric' or 'analytic', got {model!r}")
+    return _metrics(problem, finals)
 
 
 def _metrics(problem: DesignProblem, finals) -> list[dict[str, float]]:
@@ -741,9 +813,10 @@ def optimise(
     while True:
         decision, profile, pulses = _decode(tr, out)
         schedule = apply_profile(problem.disturbance, profile)
-        # The reported prediction: the numpy closed form on the final
-        # schedule (independent of the transcription's CasADi evaluation).
-        predicted_finals = [np.array(analytic.final_state(problem.state0, body, schedule), dtype=float) for body in problem.bodies]
+        # The closed form's final state: its exact affine map (segments) or
+        # the CasADi predictor (pulses); the tests check both against the
+        # numpy closed form on the schedule.
+        predicted_finals = tr.final_states(decision)
         predicted = _metrics(problem, predicted_finals)
         if not verify:
             break

@@ -15,6 +15,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 __all__ = [
+    "make_optimisation_figure",
+    "make_corners_figure",
     "draw_torque_profile",
     "draw_coning",
     "draw_transverse_velocity",
@@ -113,13 +115,14 @@ def _floor(ax, values, tolerance) -> None:
 
 
 def _save(fig: Figure, path) -> str:
-    FigureCanvasAgg(fig)
+    if fig.canvas is None or not isinstance(fig.canvas, FigureCanvasAgg):
+        FigureCanvasAgg(fig)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     return os.fspath(path)
 
 
-def optimisation_figure(result, controlled, uncontrolled, path) -> str:
+def make_optimisation_figure(result, controlled, uncontrolled) -> Figure:
     """Three panels: torque profile, coning, transverse velocity.
 
     Parameters
@@ -127,21 +130,75 @@ def optimisation_figure(result, controlled, uncontrolled, path) -> str:
     result : OptimisationResult
     controlled, uncontrolled : Trajectory
         From :func:`~spinaxis.controllers.optimise.compare_trajectories`.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    tol = result.problem.tolerances
+    fig = Figure(figsize=(8.0, 9.0))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(3, 1)
+    draw_torque_profile(axes[0], result)
+    draw_coning(axes[1], controlled, uncontrolled, tol.get("coning"))
+    draw_transverse_velocity(axes[2], controlled, uncontrolled, tol.get("drift"))
+    fig.tight_layout()
+    return fig
+
+
+def optimisation_figure(result, controlled, uncontrolled, path) -> str:
+    """:func:`make_optimisation_figure` written as a PNG file.
+
+    Parameters
+    ----------
+    result : OptimisationResult
+    controlled, uncontrolled : Trajectory
     path : str or path-like
-        PNG file written.
 
     Returns
     -------
     str
         The path written.
     """
-    tol = result.problem.tolerances
-    fig = Figure(figsize=(8.0, 9.0))
-    axes = fig.subplots(3, 1)
-    draw_torque_profile(axes[0], result)
-    draw_coning(axes[1], controlled, uncontrolled, tol.get("coning"))
-    draw_transverse_velocity(axes[2], controlled, uncontrolled, tol.get("drift"))
-    return _save(fig, path)
+    return _save(make_optimisation_figure(result, controlled, uncontrolled), path)
+
+
+def make_corners_figure(labels, designs, tolerances) -> Figure:
+    """Terminal metrics of several designs at every body of a robust problem.
+
+    Parameters
+    ----------
+    labels : sequence of str
+        Body labels (``"nominal"``, ``"D1+ D2- D3+"``...).
+    designs : dict
+        ``{design name: list of metric dicts, one per body}`` (from
+        :func:`~spinaxis.controllers.optimise.evaluate_profile`).
+    tolerances : dict
+        ``{metric: tolerance}``; one panel per metric, the tolerance drawn.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    names = list(tolerances)
+    fig = Figure(figsize=(8.0, 2.6 * len(names) + 0.6))
+    FigureCanvasAgg(fig)
+    axes = np.atleast_1d(fig.subplots(len(names), 1))
+    x = np.arange(len(labels))
+    width = 0.8 / max(1, len(designs))
+    for ax, name in zip(axes, names):
+        for k, (design, metrics) in enumerate(designs.items()):
+            values = [max(m[name], 1e-300) for m in metrics]
+            ax.bar(x + (k - (len(designs) - 1) / 2) * width, values, width, label=design)
+        ax.axhline(tolerances[name], color="tab:red", linestyle=":", label="tolerance")
+        ax.set_yscale("log")
+        ax.set_ylabel(name)
+        ax.set_xticks(x)
+        ax.set_xticklabels(labels, rotation=30, fontsize="small")
+        ax.legend(fontsize="small")
+    axes[0].set_title("truth-model terminal metrics at the dispersion corners")
+    fig.tight_layout()
+    return fig
 
 
 def write_figures(result, controlled, uncontrolled, out_dir, prefix: str = "") -> dict[str, str]:

@@ -418,6 +418,51 @@ def segment_jacobian_map(body5: tuple, r0: float, duration: float, load6: tuple)
 
 
 def condensed_map(problem: "DesignProblem", body5: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    """Cached :func:`_condensed_map` (read-only arrays); see there."""
+    key = (
+        tuple(float(v) for v in body5),
+        tuple(problem.state0),
+        problem.disturbance,
+        problem.segments,
+        problem.duration,
+        problem.axis_index,
+    )
+    return _condensed_cached(*key)
+
+
+@functools.lru_cache(maxsize=128)
+def _condensed_cached(body5, state0, disturbance, segments, duration, axis_index):
+    probe = _CondensingInputs(state0, disturbance, segments, duration, axis_index)
+    c, J = _condensed_map(probe, body5)
+    c.setflags(write=False)
+    J.setflags(write=False)
+    return c, J
+
+
+@dataclass(frozen=True)
+class _CondensingInputs:
+    """The fields of :class:`DesignProblem` that :func:`_condensed_map` reads."""
+
+    state0: tuple
+    disturbance: tuple
+    segments: int
+    duration: float
+    axis_index: tuple
+
+    @property
+    def r0(self) -> float:
+        return float(self.state0[2])
+
+    @property
+    def axes(self) -> tuple:
+        return tuple(AXES[i] for i in self.axis_index)
+
+    @property
+    def edges(self) -> np.ndarray:
+        return np.linspace(0.0, self.duration, self.segments + 1)
+
+
+def _condensed_map(problem: "DesignProblem", body5: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
     """Exact affine map ``x_T = c + J u`` of the segments predictor, numerically.
 
     The closed form of each piece (:func:`segment_map`) is evaluated with

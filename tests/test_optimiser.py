@@ -12,7 +12,7 @@ import json
 import numpy as np
 import pytest
 
-from spinaxis import truth
+from spinaxis import analytic, truth
 from spinaxis.cli import main
 from spinaxis.controllers import OptimisationError, design_problem, optimise
 from spinaxis.controllers.io import PROFILE_COLUMNS, read_profile_csv, write_profile_csv, write_summary_json
@@ -59,6 +59,15 @@ def test_default_scenario_meets_the_tolerances_on_the_truth_model(default_result
         assert summary["predicted"][name] <= tol
         assert verified[name] <= tol
         assert summary["verified"][name] == pytest.approx(float(verified[name]), rel=1e-6)
+
+
+def test_predicted_metrics_are_the_numpy_closed_form_of_the_profile(default_result):
+    scenario = default_scenario()
+    schedule = apply_profile(scenario.schedule().kernel(), default_result.profile)
+    final = analytic.final_state(scenario.initial.as_tuple(), scenario.body.as_tuple(), schedule)
+    expected = metrics_from_state(scenario.initial.as_tuple(), final, scenario.body.as_tuple())
+    for name, value in default_result.summary["predicted"].items():
+        assert value == pytest.approx(float(expected[name]), rel=1e-9, abs=1e-15)
 
 
 def test_default_scenario_reduces_coning_1000x_and_drift_100x(default_result):
