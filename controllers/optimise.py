@@ -9,9 +9,9 @@ holds both numbers, with the uncontrolled truth-model metrics for
 comparison.
 
 Truth-model correction
-    The closed form is a small-angle solution; its terminal state differs
-    from the truth model's by a few per cent of a tight drift tolerance on
-    the default scenario.  The constraints therefore use ``(1 - margin)``
+    The closed form is a small-angle solution; its terminal drift differs
+    from the truth model's by about 1 % of the 1e-3 m/s tolerance on the
+    default scenario, more when the angles are larger.  The constraints therefore use ``(1 - margin)``
     times each tolerance, and when the truth model still misses one, the
     problem is solved again with the terminal state shifted by the
     truth-minus-closed-form difference of the last profile (a constant
