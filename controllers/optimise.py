@@ -37,7 +37,7 @@ from spinaxis.trajectory import metrics_from_state
 from spinaxis.scenario_control import TERMINAL_METRICS
 
 from .errors import OptimisationError
-from .problem import COST_UNITS, DesignProblem, Transcription, design_problem, transcribe
+from .problem import COST_UNITS, DesignProblem, Transcription, design_problem, terminal_residuals, transcribe
 
 __all__ = [
     "QP_SOLVERS",
@@ -354,7 +354,9 @@ def solve_transcription(
         ``solve_time_s``.
     """
     if solver == "qp":
-        return _solve_qp(tr, x0, lam_g0, offsets, qp_solver, options)
+        out = _solve_qp(tr, x0, lam_g0, offsets, qp_solver, options)
+        out["offsets"] = offsets
+        return out
     if solver != "ipopt":
         raise ModelError(f"solver: unknown solver {solver!r}; choose 'ipopt' or 'qp'")
     warm = lam_g0 is not None
@@ -387,6 +389,7 @@ def solve_transcription(
         "iterations": int(stats.get("iter_count", 0) or 0),
         "solver": "ipopt",
         "solve_time_s": elapsed,
+        "offsets": offsets,
     }
 
 
@@ -405,8 +408,22 @@ def _metric_from_scaled(name: str, design_tol: float, value: float) -> float:
     return design_tol * root
 
 
-def _constraint_rows(tr: Transcription, g: np.ndarray) -> list[tuple[str, str, float]]:
-    return [(lab[1], lab[2], float(v)) for lab, v in zip(tr.labels, g) if lab[0] == "terminal"]
+def _constraint_rows(tr: Transcription, out: dict) -> list[tuple[str, str, float]]:
+    """``(metric, body, |e|^2)`` of every tolerance at the solver's point, from
+    the predictor itself (not from lifted variables, which may disagree with
+    it when the solve failed)."""
+    problem = tr.problem
+    if not np.all(np.isfinite(out["x"])):
+        return [(lab[1], lab[2], math.inf) for lab in tr.labels if lab[0] == "terminal"]
+    finals = tr.final_states(tr.physical(out["x"]))
+    offsets = out.get("offsets")
+    rows = []
+    for b, (final, body, label) in enumerate(zip(finals, problem.bodies, problem.labels)):
+        if offsets is not None:
+            final = final + np.asarray(offsets[b], dtype=float)
+        for name, (e1, e2) in terminal_residuals(final, problem.state0, body, problem.design_tolerances).items():
+            rows.append((name, label, float(e1 * e1 + e2 * e2)))
+    return rows
 
 
 def _best_value(tr: Transcription, name: str, others: bool = False) -> tuple[float, str, bool]:
@@ -473,7 +490,7 @@ def _failure(tr: Transcription, out: dict, stage: str = "") -> OptimisationError
 
 def _failure_without_hint(tr: Transcription, out: dict, stage: str = "") -> OptimisationError:
     problem = tr.problem
-    rows = _constraint_rows(tr, out["g"])
+    rows = _constraint_rows(tr, out)
     design = problem.design_tolerances
     limits = f"max_torque = {list(problem.max_torque)} N m on axes {list(problem.axes)}"
     if problem.impulse_budget is not None:
@@ -532,13 +549,13 @@ def _failure_without_hint(tr: Transcription, out: dict, stage: str = "") -> Opti
         )
     return OptimisationError(
         f"{head}: the solver did not converge, although the last iterate meets every tolerance "
-        f"(tightest: {name}{on}); try a warm start or more segments",
+        f"(tightest: {name}{on}); try a warm start, other segments or pulses, or looser tolerances",
         status=out["status"],
     )
 
 
 def _check(tr: Transcription, out: dict, stage: str = "") -> None:
-    rows = _constraint_rows(tr, out["g"])
+    rows = _constraint_rows(tr, out)
     feasible = all(v <= 1.0 + _FEASIBILITY_SLACK for _, _, v in rows)
     other = [
         (lab, v, lo, hi)

@@ -418,7 +418,27 @@ def segment_jacobian_map(body5: tuple, r0: float, duration: float, load6: tuple)
 
 
 def condensed_map(problem: "DesignProblem", body5: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
-    """Cached :func:`_condensed_map` (read-only arrays); see there."""
+    """Exact affine map ``x_T = c + J u`` of the segments predictor (cached).
+
+    Parameters
+    ----------
+    problem : DesignProblem
+    body5 : sequence of 5 float
+        ``(D1, D2, D3, lam, mass)``.
+
+    Returns
+    -------
+    c : ndarray, shape (12,)
+        Final state without control (read-only).
+    J : ndarray, shape (12, segments * len(axes))
+        Sensitivity to the torque of axis ``j`` on segment ``k`` (column
+        ``k * len(axes) + j``), per N m (read-only).
+
+    Notes
+    -----
+    See :func:`_condensed_map` for the construction: the per-piece closed
+    form linearised in one mapped CasADi call and condensed backwards.
+    """
     key = (
         tuple(float(v) for v in body5),
         tuple(problem.state0),

@@ -204,7 +204,7 @@ def _polygon_start(qp: CondensedQP, x: np.ndarray, offsets, solver_for, inscribe
     uba = np.concatenate(upper + ([qp.uba - qp.A @ x] if m_lin else []))
     lba = np.concatenate([-np.inf * np.ones(_POLYGON_SIDES * cone)] + ([qp.lba - qp.A @ x] if m_lin else []))
     solver = solver_for(A.shape[0])
-    H = np.diag(qp.hessian) + 1e-12 * np.eye(n)
+    H = np.diag(qp.hessian + np.where(qp.hessian > 0.0, 1e-12, 1e-4 * float(np.max(qp.hessian, initial=1.0))))
     sol = solver(h=H, g=qp.hessian * x, a=A, lba=lba, uba=uba, lbx=qp.lbx - x, ubx=qp.ubx - x)
     stats = solver.stats()
     if not stats.get("success", False):
@@ -264,7 +264,12 @@ def sequential_qp(
     start = time.perf_counter()
     n = qp.hessian.shape[0]
     x = np.zeros(n) if x0 is None else np.clip(np.asarray(x0, dtype=float), qp.lbx, qp.ubx)
-    H0 = np.diag(qp.hessian)
+    # Variables without curvature (the slacks of an impulse budget) get a
+    # proximal term in the subproblems only: it changes the steps, not the
+    # fixed point (the KKT conditions of the problem), and keeps daqp's QPs
+    # strictly convex.
+    proximal = np.where(qp.hessian > 0.0, 0.0, 1e-4 * float(np.max(qp.hessian, initial=1.0)))
+    H0 = np.diag(qp.hessian + proximal)
     values, grads, names, _ = _cones(qp, x, offsets)
     m_cone, m_lin = values.shape[0], qp.A.shape[0]
     A_sp = ca.DM.ones(m_cone + m_lin, n).sparsity() if m_cone + m_lin else ca.Sparsity(0, n)

@@ -161,6 +161,9 @@ def test_impulse_budget_is_respected(default_result):
     result = optimise(default_scenario(), verify=False, impulse_budget=budget)
     assert result.summary["impulse"] <= budget * (1 + 1e-6)
     assert result.summary["cost"] >= default_result.summary["cost"]
+    qp = optimise(default_scenario(), verify=False, impulse_budget=budget, solver="qp")
+    assert qp.summary["impulse"] <= budget * (1 + 1e-9)
+    assert qp.summary["cost"] == pytest.approx(result.summary["cost"], rel=1e-5)
 
 
 # -- robust design ---------------------------------------------------------------

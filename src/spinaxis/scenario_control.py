@@ -176,7 +176,17 @@ class ControlSection(Section):
         return self
 
     def torque_bound(self, axis: str) -> float:
-        """Bound ``max_torque`` (N m) of body axis ``axis`` ('x' or 'y'); 0 if it has no torquer."""
+        """Bound ``max_torque`` of one body axis.
+
+        Parameters
+        ----------
+        axis : {"x", "y"}
+
+        Returns
+        -------
+        float
+            N m; 0 when the axis has no torquer.
+        """
         return self.max_torque[self.axes.index(axis)] if axis in self.axes else 0.0
 
 
