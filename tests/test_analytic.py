@@ -387,3 +387,13 @@ def test_final_state_without_positions_skips_only_positions():
     fast = analytic.final_state(REF_STATE, REF_BODY, sched, positions=False)
     assert fast[9:] == (None, None, None)
     np.testing.assert_allclose(np.array(fast[:9], dtype=float), np.array(full[:9], dtype=float), rtol=1e-14, atol=1e-15)
+
+
+def test_regression_numeric_state_with_symbolic_time():
+    """Pulse mode evaluates a numeric initial state at a symbolic time; numpy
+    complex * SX raised a TypeError in the transverse terms."""
+    ts = ca.SX.sym("t")
+    out = analytic.propagate(REF_STATE, REF_BODY, REF_LOAD, ts, t_max=60.0)
+    F = ca.Function("F", [ts], [ca.vertcat(*[o if isinstance(o, ca.SX) else ca.SX(o) for o in out])])
+    num = np.array(analytic.propagate(REF_STATE, REF_BODY, REF_LOAD, 37.0), dtype=float)
+    np.testing.assert_allclose(np.array(F(37.0)).ravel(), num, rtol=1e-12, atol=1e-14)

@@ -305,8 +305,11 @@ def _propagate(state, body, load, t, second_order, t_max, positions, cache):
     # w' = (e^{i theta0}/m) (f e^{i r0 t} - i f3 Lambda).
     f = bk.cplx(f1, f2)
     rot0 = bk.cexp(bk.cplx(0.0 * th0, th0)) * (1.0 / m)
-    w0 = bk.cplx(v10, v20)
-    xi0 = bk.cplx(x10, x20)
+    # With a symbolic t and a numeric state, numpy complex * SX would fail:
+    # lift the initial transverse velocity and position to pairs.
+    lift = bk.Cplx.lift if bk.is_casadi(t) else (lambda z: z)
+    w0 = lift(bk.cplx(v10, v20))
+    xi0 = lift(bk.cplx(x10, x20))
     force_w = bk.cplx(0.0 * f3, -f3) * rot0
     w = w0 + B.combo([(rot0 * f, [("R", 1), ("0", 1)])] + _despun_terms(c, force_w, 1))
     if positions:
