@@ -29,6 +29,7 @@ NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
 #: Inline figures a notebook must show (01: comparison, coning and sweep).
 EXPECTED_FIGURES = {
     "01_closed_form_vs_numerical.ipynb": 3,
+    "02_torque_profile_design.ipynb": 4,
     "03_state_estimation.ipynb": 6,
     "04_closed_loop.ipynb": 3,
 }
