@@ -538,8 +538,13 @@ def propagate_schedule(state0, body, schedule, t, *, second_order=False, warn=Tr
     param_shape = np.broadcast_shapes(
         *(np.shape(x) for x in (*state0, *body)), *(np.shape(x) for seg in schedule for x in seg[2])
     )
-    out = [np.empty(t.shape + param_shape) for _ in range(12)]
     state = tuple(np.asarray(x, dtype=float) for x in state0)
+    if len(schedule) == 1:
+        # One segment: no selection or copy into the output arrays.
+        tau = (t - schedule[0][0]).reshape((-1,) + (1,) * len(param_shape))
+        vals = propagate(state, body, schedule[0][2], tau, second_order=second_order)
+        return _checked(np.broadcast_to(v, t.shape + param_shape) for v in vals)
+    out = [np.empty(t.shape + param_shape) for _ in range(12)]
     for k, (t0, t1, load) in enumerate(schedule):
         last = k == len(schedule) - 1
         sel = (t >= t0) & ((t < t1) | last) if k > 0 else (t < t1) | last
@@ -550,13 +555,21 @@ def propagate_schedule(state0, body, schedule, t, *, second_order=False, warn=Tr
                 out[i][sel] = np.broadcast_to(vals[i], (int(sel.sum()),) + param_shape)
         if not last:
             state = tuple(np.asarray(x) for x in propagate(state, body, load, t1 - t0, second_order=second_order))
-    for name, arr in zip(_NAMES, out):
-        if not np.all(np.isfinite(arr)):
-            raise ModelError(
-                f"the closed form overflowed in {name}: the spin is unstable and the horizon too long "
-                "for a small-angle solution"
-            )
-    return tuple(out)
+    return _checked(out)
+
+
+def _checked(arrays):
+    """The 12 output arrays, refused if any holds an inf or NaN (an unstable
+    spin integrated for too long overflows; never return that silently)."""
+    arrays = tuple(arrays)
+    for name, arr in zip(_NAMES, arrays):
+        if not np.isfinite(np.sum(arr)):  # one reduction; the sum of finite values stays finite here
+            if not np.all(np.isfinite(arr)):
+                raise ModelError(
+                    f"the closed form overflowed in {name}: the spin is unstable and the horizon too long "
+                    "for a small-angle solution"
+                )
+    return arrays
 
 
 _NAMES = ("p", "q", "r", "psi", "phi", "theta", "v1", "v2", "v3", "x1", "x2", "x3")

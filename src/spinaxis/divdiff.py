@@ -279,6 +279,12 @@ def _dd_casadi(zs, ms, t, t_max):
 # --------------------------------------------------------------------------
 
 
+#: Residues of divided differences over scalar nodes, shared across calls
+#: (keyed by the node names, multiplicities and values; cleared when full).
+_SPEC_CACHE: dict = {}
+_SPEC_CACHE_SIZE = 4096
+
+
 class ExpBasis:
     """Linear combinations of divided differences over a shared set of nodes.
 
@@ -448,9 +454,21 @@ class ExpBasis:
         memo = ("spec", tuple(spec))
         if memo not in self._inv:
             keys = [k for k, _ in spec]
-            residues = list(zip(keys, self._residues(keys, [m for _, m in spec])))
-            pairs = tuple((min(a, b), max(a, b)) for i, a in enumerate(keys) for b in keys[i + 1 :])
-            self._inv[memo] = (keys, residues, pairs)
+            values = tuple(self.nodes[k] for k in keys)
+            # Scalar nodes (one body): the residues are reused across calls,
+            # e.g. by a filter or an optimiser that keeps its body.
+            shared = all(np.ndim(v) == 0 for v in values)
+            shared_key = (tuple(spec), values) if shared else None
+            if shared_key is not None and shared_key in _SPEC_CACHE:
+                self._inv[memo] = _SPEC_CACHE[shared_key]
+            else:
+                residues = list(zip(keys, self._residues(keys, [m for _, m in spec])))
+                pairs = tuple((min(a, b), max(a, b)) for i, a in enumerate(keys) for b in keys[i + 1 :])
+                self._inv[memo] = (keys, residues, pairs)
+                if shared_key is not None:
+                    if len(_SPEC_CACHE) >= _SPEC_CACHE_SIZE:
+                        _SPEC_CACHE.clear()
+                    _SPEC_CACHE[shared_key] = self._inv[memo]
         return self._inv[memo]
 
     def _node_shape(self):
