@@ -10,14 +10,12 @@ tests) closed loop at 5 Hz with the MPC and with the LQR, and measures
   disabled (truth plant, sensors and kf only), so the controller's own share
   is visible.
 
-Usage: ``python benchmarks/bench_closedloop.py [--quick] [--out PATH]``;
+Usage: ``python benchmarks/bench_closedloop.py [--quick] [--out PATH] [--strict]``;
 JSON goes to ``benchmarks/results/closedloop.json`` by default.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import platform
 import time
 from pathlib import Path
@@ -25,8 +23,11 @@ from pathlib import Path
 from spinaxis.scenario import DEFAULT_SCENARIO_TOML, loads_scenario
 from spinaxis.controllers.loop import closed_loop
 
+from _harness import run_main
+
 TRUTH = "[truth]\ninertia = [1030.0, 970.0, 1648.0]\ntorque = [20.7, 0.0, 0.0]\n"
 GOAL_REAL_TIME = 20.0
+DEFAULT_OUT = Path(__file__).parent / "results" / "closedloop.json"
 
 
 def _run(scenario, kind: str, repeats: int) -> dict:
@@ -54,37 +55,73 @@ def _run(scenario, kind: str, repeats: int) -> dict:
     return out
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="10 s of flight, one repeat")
-    parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "closedloop.json"))
-    args = parser.parse_args(argv)
-    duration = 10.0 if args.quick else 60.0
-    repeats = 1 if args.quick else 3
+def run(quick=False):
+    """Time the three loops on the default scenario with the ``[truth]`` plant.
+
+    Parameters
+    ----------
+    quick : bool, optional
+        10 s of flight and one repeat instead of 60 s and three.
+
+    Returns
+    -------
+    dict
+        JSON-ready results: ``meta``, ``settings``, ``loops`` (one entry per
+        loop kind) and ``goals``.
+    """
+    duration = 10.0 if quick else 60.0
+    repeats = 1 if quick else 3
     toml = DEFAULT_SCENARIO_TOML.replace("duration = 60.0", f"duration = {duration}") + TRUTH
     scenario = loads_scenario(toml)
     closed_loop(scenario, "mpc", seed=0, uncontrolled=False, control_rate=5.0)  # warm-up (imports, CasADi)
     results = {kind: _run(scenario, kind, repeats) for kind in ("none", "lqr", "mpc")}
     factor = results["mpc"]["real_time_factor"]
     goals = {"mpc_real_time_factor": {"goal": GOAL_REAL_TIME, "measured": factor, "pass": factor >= GOAL_REAL_TIME}}
-    data = {
-        "meta": {"quick": args.quick, "python": platform.python_version(), "machine": platform.machine(),
+    return {
+        "meta": {"quick": quick, "python": platform.python_version(), "machine": platform.machine(),
                  "repeats": repeats},
         "settings": {"control_rate_Hz": 5.0, "duration_s": duration, "horizon": 20, "truth": TRUTH.strip()},
         "loops": results,
         "goals": goals,
     }
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(data, indent=2) + "\n")
-    for kind, r in results.items():
+
+
+def report(data):
+    """One line per loop and the PASS/FAIL line of the MPC goal.
+
+    Parameters
+    ----------
+    data : dict
+        Output of :func:`run`.
+
+    Returns
+    -------
+    str
+        The report, lines joined by newlines.
+    """
+    lines = []
+    for kind, r in data["loops"].items():
         extra = ""
         if kind == "mpc":
             extra = f", QP solve median {1e3 * r['solve_time_median_s']:.2f} ms, max {1e3 * r['solve_time_max_s']:.2f} ms"
-        print(f"{kind:>5}: {r['wall_per_simulated_s'] * 1e3:.1f} ms wall per simulated s "
-              f"({r['real_time_factor']:.1f}x real time){extra}")
-    print(f"MPC at 5 Hz: {factor:.1f}x real time (goal {GOAL_REAL_TIME:g}x): {'PASS' if goals['mpc_real_time_factor']['pass'] else 'FAIL'}")
-    print(f"wrote {args.out}")
-    return 0
+        lines.append(f"{kind:>5}: {r['wall_per_simulated_s'] * 1e3:.1f} ms wall per simulated s "
+                     f"({r['real_time_factor']:.1f}x real time){extra}")
+    goal = data["goals"]["mpc_real_time_factor"]
+    lines.append(f"MPC at 5 Hz: {goal['measured']:.1f}x real time (goal {GOAL_REAL_TIME:g}x): "
+                 f"{'PASS' if goal['pass'] else 'FAIL'}")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    """Command line: ``[--quick] [--out JSON] [--strict]``; returns the exit status."""
+    return run_main(
+        argv,
+        description=__doc__.splitlines()[0],
+        quick_help="10 s of flight, one repeat",
+        default_out=DEFAULT_OUT,
+        run=run,
+        report=report,
+    )
 
 
 if __name__ == "__main__":

@@ -28,12 +28,9 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import platform
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +38,8 @@ import scipy
 
 import spinaxis
 from spinaxis import analytic, default_scenario, truth
+
+from _harness import best_of, run_main
 
 #: Truth-model settings of the comparison (the issue's goal is stated at these).
 RTOL = 1e-10
@@ -61,29 +60,6 @@ SPEEDUP_GOAL_POINTS = 10_000
 FLOOR_GOAL = 4.0
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "core.json"
-
-
-def best_of(func, repeats):
-    """Smallest wall time of ``repeats`` calls of ``func()``, in s.
-
-    Parameters
-    ----------
-    func : callable
-        Called without arguments; its result is discarded.
-    repeats : int
-        Number of timed calls (>= 1).
-
-    Returns
-    -------
-    float
-        Best wall time, s (:func:`time.perf_counter`).
-    """
-    best = float("inf")
-    for _ in range(max(1, int(repeats))):
-        start = time.perf_counter()
-        func()
-        best = min(best, time.perf_counter() - start)
-    return best
 
 
 def phasor_frequencies(body5, r0):
@@ -150,8 +126,8 @@ def run(quick=False):
     truth_rows = []
     for n in truth_points:
         t = np.linspace(0.0, duration, n)
-        closed_s = best_of(lambda: closed(t), fast_repeats)
-        truth_s = best_of(lambda: integrated(t), slow_repeats)
+        closed_s = best_of(lambda: closed(t), fast_repeats)[0]
+        truth_s = best_of(lambda: integrated(t), slow_repeats)[0]
         # The two compute the same outputs: report how close they are.
         states_closed = np.stack(closed(t), axis=1)
         states_truth = integrated(t)
@@ -171,15 +147,15 @@ def run(quick=False):
 
     frequencies = phasor_frequencies(body5, state0[2])
     t = np.linspace(0.0, duration, floor_points)
-    closed_s = best_of(lambda: closed(t), fast_repeats)
-    floor_s = best_of(lambda: phasor_floor(frequencies, t), fast_repeats)
+    closed_s = best_of(lambda: closed(t), fast_repeats)[0]
+    floor_s = best_of(lambda: phasor_floor(frequencies, t), fast_repeats)[0]
     # The closed form may spread large calls over threads; the floor is one
     # thread of numpy.  Also time it on one thread for a like-for-like ratio.
     threads = getattr(analytic, "_THREADS", 1)
     if threads > 1:
         analytic._THREADS = 1
         try:
-            single_s = best_of(lambda: closed(t), fast_repeats)
+            single_s = best_of(lambda: closed(t), fast_repeats)[0]
         finally:
             analytic._THREADS = threads
     else:
@@ -293,24 +269,14 @@ def format_report(results):
 
 def main(argv=None):
     """Command-line entry point; returns the exit status."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--quick", action="store_true", help="small sizes, one repeat (smoke run)")
-    parser.add_argument(
-        "--out", default=str(DEFAULT_OUT), help=f"JSON output file (default {DEFAULT_OUT})"
+    return run_main(
+        argv,
+        description=__doc__.split("\n\n")[0],
+        quick_help="small sizes, one repeat (smoke run)",
+        default_out=DEFAULT_OUT,
+        run=run,
+        report=format_report,
     )
-    parser.add_argument(
-        "--strict", action="store_true", help="exit 1 when a goal is not met"
-    )
-    args = parser.parse_args(argv)
-    results = run(quick=args.quick)
-    print(format_report(results))
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(results, indent=2, allow_nan=False) + "\n", encoding="utf-8")
-    print(f"wrote {out}")
-    if args.strict and not all(goal["pass"] for goal in results["goals"].values()):
-        return 1
-    return 0
 
 
 if __name__ == "__main__":

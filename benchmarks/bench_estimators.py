@@ -38,13 +38,10 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import json
 import os
 import platform
 import sys
-import time
 from pathlib import Path
 
 import filterpy
@@ -55,6 +52,8 @@ from scipy.integrate import solve_ivp
 import spinaxis
 from spinaxis.estimators import KalmanEstimator, Measurements, UnscentedEstimator, synthesize
 from spinaxis.model import Loads
+
+from _harness import best_of, run_main
 
 #: Integrator settings of the solve_ivp process function.
 RTOL = 1e-10
@@ -75,31 +74,6 @@ KF_GOAL = 20_000.0
 UKF_SPEEDUP_GOAL = 30.0
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "estimators.json"
-
-
-def best_of(func, repeats):
-    """Smallest wall time of ``repeats`` calls of ``func()`` and its last result.
-
-    Parameters
-    ----------
-    func : callable
-        Called without arguments.
-    repeats : int
-        Number of timed calls (>= 1).
-
-    Returns
-    -------
-    best : float
-        Best wall time, s.
-    result : object
-        Return value of the last call.
-    """
-    best, result = float("inf"), None
-    for _ in range(max(1, int(repeats))):
-        start = time.perf_counter()
-        result = func()
-        best = min(best, time.perf_counter() - start)
-    return best, result
 
 
 def head(meas, n):
@@ -323,20 +297,14 @@ def format_report(results):
 
 def main(argv=None):
     """Command-line entry point; returns the exit status."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--quick", action="store_true", help="few steps, one repeat (smoke run)")
-    parser.add_argument("--out", default=str(DEFAULT_OUT), help=f"JSON output file (default {DEFAULT_OUT})")
-    parser.add_argument("--strict", action="store_true", help="exit 1 when a goal is not met")
-    args = parser.parse_args(argv)
-    results = run(quick=args.quick)
-    print(format_report(results))
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(results, indent=2, allow_nan=False) + "\n", encoding="utf-8")
-    print(f"wrote {out}")
-    if args.strict and not all(goal["pass"] for goal in results["goals"].values()):
-        return 1
-    return 0
+    return run_main(
+        argv,
+        description=__doc__.split("\n\n")[0],
+        quick_help="few steps, one repeat (smoke run)",
+        default_out=DEFAULT_OUT,
+        run=run,
+        report=format_report,
+    )
 
 
 if __name__ == "__main__":

@@ -32,8 +32,6 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import platform
 import sys
@@ -45,6 +43,8 @@ import numpy as np
 import spinaxis
 from spinaxis import analytic, montecarlo, truth
 from spinaxis.trajectory import METRIC_NAMES, metrics_from_state
+
+from _harness import best_of, run_main
 
 #: Cases of the in-process and cluster runs, and their number in --quick mode.
 CASES = 1_000_000
@@ -66,29 +66,6 @@ CASES_PER_S_GOAL = 1e6
 TRUTH_RATIO_GOAL = 1e4
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "montecarlo.json"
-
-
-def best_of(func, repeats):
-    """Best wall time (s) of ``repeats`` calls and the last result.
-
-    Parameters
-    ----------
-    func : callable
-        Called without arguments.
-    repeats : int
-        Number of timed calls (>= 1).
-
-    Returns
-    -------
-    tuple
-        ``(seconds, result)``.
-    """
-    best, result = float("inf"), None
-    for _ in range(repeats):
-        start = time.perf_counter()
-        result = func()
-        best = min(best, time.perf_counter() - start)
-    return best, result
 
 
 def breakdown(plan):
@@ -277,20 +254,14 @@ def main(argv=None):
     int
         Exit status: 0, or 1 with ``--strict`` when a goal is missed.
     """
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--quick", action="store_true", help="small sizes, one repeat (smoke run)")
-    parser.add_argument("--out", default=str(DEFAULT_OUT), help=f"JSON output (default {DEFAULT_OUT})")
-    parser.add_argument("--strict", action="store_true", help="exit 1 if a goal is missed")
-    args = parser.parse_args(argv)
-    results = run(quick=args.quick)
-    print(format_report(results))
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(results, indent=2, allow_nan=False) + "\n", encoding="utf-8")
-    print(f"wrote {out}")
-    if args.strict and not all(goal["pass"] for goal in results["goals"].values()):
-        return 1
-    return 0
+    return run_main(
+        argv,
+        description=__doc__.split("\n\n")[0],
+        quick_help="small sizes, one repeat (smoke run)",
+        default_out=DEFAULT_OUT,
+        run=run,
+        report=format_report,
+    )
 
 
 if __name__ == "__main__":

@@ -39,9 +39,7 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
 import importlib
-import json
 import os
 import platform
 import sys
@@ -54,6 +52,8 @@ import numpy as np
 import spinaxis
 from spinaxis import default_scenario
 from spinaxis.scenario import DEFAULT_SCENARIO_TOML, loads_scenario
+
+from _harness import best_of, run_main
 
 optimiser = importlib.import_module("spinaxis.controllers.optimise")
 problem_module = importlib.import_module("spinaxis.controllers.problem")
@@ -75,31 +75,6 @@ CONDENSED_GOAL = 5.0
 SAME_OPTIMUM_RTOL = 1e-6
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "optimiser.json"
-
-
-def best_of(func, repeats):
-    """Smallest wall time of ``repeats`` calls of ``func()`` and the last result.
-
-    Parameters
-    ----------
-    func : callable
-        Called without arguments.
-    repeats : int
-        Number of timed calls (>= 1).
-
-    Returns
-    -------
-    best : float
-        Best wall time, s.
-    result : object
-        Return value of the last call.
-    """
-    best, result = float("inf"), None
-    for _ in range(max(1, int(repeats))):
-        start = time.perf_counter()
-        result = func()
-        best = min(best, time.perf_counter() - start)
-    return best, result
 
 
 def clear_caches():
@@ -315,20 +290,14 @@ def report(data):
 
 def main(argv=None):
     """Command line: ``[--quick] [--out JSON] [--strict]``."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--quick", action="store_true", help="smoke run (15 s horizon, 10 segments)")
-    parser.add_argument("--out", default=str(DEFAULT_OUT), help=f"JSON output (default {DEFAULT_OUT})")
-    parser.add_argument("--strict", action="store_true", help="exit 1 when a goal is missed")
-    args = parser.parse_args(argv)
-    data = run(quick=args.quick)
-    print(report(data))
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
-    print(f"wrote {out}")
-    if args.strict and not all(goal["pass"] for goal in data["goals"].values()):
-        return 1
-    return 0
+    return run_main(
+        argv,
+        description=__doc__.split("\n\n")[0],
+        quick_help="smoke run (15 s horizon, 10 segments)",
+        default_out=DEFAULT_OUT,
+        run=run,
+        report=report,
+    )
 
 
 if __name__ == "__main__":
