@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import argparse
 
-from spinaxis.cli import Command
-from spinaxis.scenario import default_scenario, load_scenario
+from spinaxis.cli import Command, scenario_from
+
 from spinaxis.trajectory import METRIC_NAMES
 
 __all__ = ["COMMAND", "format_report"]
@@ -83,7 +83,7 @@ def _run(args: argparse.Namespace) -> int:
     from . import io
     from .optimise import compare_trajectories, optimise
 
-    scenario = default_scenario() if args.scenario is None else load_scenario(args.scenario)
+    scenario = scenario_from(args.scenario)
     overrides = {}
     if args.segments is not None:
         overrides["segments"] = args.segments

@@ -11,8 +11,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from spinaxis.cli import Command
-from spinaxis.scenario import default_scenario, load_scenario
+from spinaxis.cli import Command, scenario_from
+
 from spinaxis.scenario_loop import CONTROLLERS
 
 __all__ = ["COMMAND", "demo_step", "format_metrics"]
@@ -45,7 +45,7 @@ def _run(args: argparse.Namespace) -> int:
     from .loop import closed_loop
     from .loop_io import write_run, write_summary
 
-    scenario = default_scenario() if args.scenario is None else load_scenario(args.scenario)
+    scenario = scenario_from(args.scenario)
     result = closed_loop(scenario, args.controller, seed=args.seed)
     write_run(result, args.out)
     write_summary(result, args.summary)

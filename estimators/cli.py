@@ -11,25 +11,10 @@ from __future__ import annotations
 
 import argparse
 
-from spinaxis.cli import Command
-from spinaxis.scenario import default_scenario, load_scenario
+from spinaxis.cli import Command, positive_float, scenario_from
 from spinaxis.scenario_estimation import FILTERS, estimator_section, sensors_section
 
 __all__ = ["SYNTH", "ESTIMATE", "COMMANDS"]
-
-
-def _scenario(path):
-    return default_scenario() if path is None else load_scenario(path)
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not value > 0.0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
-    return value
 
 
 # ---------------------------------------------------------------------------
@@ -45,7 +30,7 @@ def _synth_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="meas.csv", metavar="CSV",
                         help="measurement CSV, header t,gyro_p,gyro_q,gyro_r,att_psi,att_phi "
                         "(+ vel_x,vel_y with a velocity sensor); default meas.csv")
-    parser.add_argument("--duration", type=_positive, metavar="S",
+    parser.add_argument("--duration", type=positive_float, metavar="S",
                         help="last sample time, s (default: time.duration)")
     parser.add_argument("--disperse", action="store_true",
                         help="draw the truth (initial rates and angles, torques, lam, gyro bias) "
@@ -63,7 +48,7 @@ def _run_synth(args: argparse.Namespace) -> int:
     from .io import write_measurements
     from .sensors import disperse, synthesize
 
-    scenario = _scenario(args.scenario)
+    scenario = scenario_from(args.scenario)
     rng = np.random.default_rng(args.seed)
     truth_scenario = disperse(scenario, rng=rng) if args.disperse else scenario
     run = synthesize(truth_scenario, rng=rng, duration=args.duration)
@@ -132,7 +117,7 @@ def _run_estimate(args: argparse.Namespace) -> int:
     from .io import read_measurements, write_estimates
     from .models import UNITS
 
-    scenario = _scenario(args.scenario)
+    scenario = scenario_from(args.scenario)
     meas = read_measurements(args.measurements)
     kind = args.filter or estimator_section(scenario).filter
     result = estimate(meas, scenario, filter=kind, smooth=args.smooth)

@@ -27,7 +27,17 @@ from .errors import SpinaxisError
 from .simulate import MODELS
 from .scenario import DEFAULT_SCENARIO_TOML, Scenario, default_scenario, load_scenario, scenario_to_toml
 
-__all__ = ["Command", "COMMANDS", "PLUGIN_GROUP", "register", "load_plugins", "build_parser", "main"]
+__all__ = [
+    "Command",
+    "COMMANDS",
+    "PLUGIN_GROUP",
+    "register",
+    "load_plugins",
+    "build_parser",
+    "main",
+    "scenario_from",
+    "positive_float",
+]
 
 EXIT_OK = 0
 EXIT_USAGE = 2
@@ -101,12 +111,38 @@ def load_plugins() -> None:
                 register(command)
 
 
-def _scenario_from(path: str | None) -> Scenario:
-    """The scenario in ``path``, or the embedded default when ``path`` is None."""
+def scenario_from(path: str | None) -> Scenario:
+    """The scenario a command was given.
+
+    Parameters
+    ----------
+    path : str or None
+        Scenario TOML file, or None for the embedded default.
+
+    Returns
+    -------
+    Scenario
+    """
     return default_scenario() if path is None else load_scenario(path)
 
 
-def _positive_float(text: str) -> float:
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0.
+
+    Parameters
+    ----------
+    text : str
+        The argument as typed.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    argparse.ArgumentTypeError
+        With a message argparse prints as a one-line usage error.
+    """
     try:
         value = float(text)
     except ValueError:
@@ -149,10 +185,10 @@ def _simulate_arguments(parser: argparse.ArgumentParser) -> None:
         help="analytic only: include the second-order axial (cosine loss) term",
     )
     parser.add_argument(
-        "--rtol", type=_positive_float, help="numeric only: relative tolerance (default 1e-10)"
+        "--rtol", type=positive_float, help="numeric only: relative tolerance (default 1e-10)"
     )
     parser.add_argument(
-        "--atol", type=_positive_float, help="numeric only: absolute tolerance (default 1e-12)"
+        "--atol", type=positive_float, help="numeric only: absolute tolerance (default 1e-12)"
     )
     parser.add_argument(
         "--kinematics",
@@ -165,7 +201,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
     from .simulate import simulate
     from .trajectory import terminal_metrics
 
-    scenario = _scenario_from(args.scenario)
+    scenario = scenario_from(args.scenario)
     options: dict[str, object] = {}
     if args.second_order:
         options["second_order"] = True

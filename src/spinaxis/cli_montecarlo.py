@@ -147,14 +147,14 @@ def _summary(result, files: list[Path]) -> str:
 
 def _run(args: argparse.Namespace) -> int:
     from . import montecarlo
-    from .cli import _scenario_from
+    from .cli import scenario_from
 
     cases = _integer(args.cases, "--cases", 1)
     seed = _integer(args.seed, "--seed", 0)
     verify = _integer(args.verify, "--verify", 0)
     workers = _integer(args.workers, "--workers", 1)
     threads = _integer(args.threads, "--threads", 1)
-    scenario = _scenario_from(args.scenario)
+    scenario = scenario_from(args.scenario)
     base_dir = Path(args.scenario).resolve().parent if args.scenario else None
     bar = ProgressBar(sys.stderr) if not args.quiet and sys.stderr.isatty() else None
     try:
