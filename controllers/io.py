@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import os
@@ -59,36 +58,18 @@ def read_profile_csv(path: str | os.PathLike[str]) -> np.ndarray:
         A wrong header, a row of the wrong length, a value that is not a
         finite number, rows that do not follow each other, or no rows.
     """
-    source = os.fspath(path)
-    rows: list[list[float]] = []
-    with open(path, encoding="utf-8", newline="") as handle:
-        reader = csv.reader(handle)
-        header = next(reader, None)
-        if header is None or [h.strip() for h in header] != list(PROFILE_COLUMNS):
-            raise InputFileError(source, 1, None, f"header must be {','.join(PROFILE_COLUMNS)}")
-        for row in reader:
-            if not row or all(not cell.strip() for cell in row):
-                continue
-            line = reader.line_num
-            if len(row) != len(PROFILE_COLUMNS):
-                raise InputFileError(source, line, None, f"expected {len(PROFILE_COLUMNS)} columns, got {len(row)}")
-            values = []
-            for column, cell in enumerate(row, start=1):
-                try:
-                    value = float(cell)
-                except ValueError:
-                    raise InputFileError(source, line, column, f"not a number: {cell.strip()!r}") from None
-                if not math.isfinite(value):
-                    raise InputFileError(source, line, column, f"must be finite, got {cell.strip()!r}")
-                values.append(value)
-            if values[1] <= values[0]:
-                raise InputFileError(source, line, 2, f"t_end must be > t_start = {values[0]!r}")
-            if rows and abs(values[0] - rows[-1][1]) > 1e-9 * max(1.0, abs(values[0])):
-                raise InputFileError(source, line, 1, f"t_start must equal the previous t_end = {rows[-1][1]!r}")
-            rows.append(values)
-    if not rows:
-        raise InputFileError(source, None, None, "no data rows")
-    return np.array(rows, dtype=float)
+    # The core's reader (spinaxis.montecarlo applies profiles too) parses and
+    # checks each row; a warm start additionally needs contiguous rows.
+    from spinaxis.montecarlo import read_profile
+
+    profile = read_profile(path)
+    rows = np.array(profile.rows, dtype=float)
+    for k in range(1, len(rows)):
+        if abs(rows[k, 0] - rows[k - 1, 1]) > 1e-9 * max(1.0, abs(rows[k, 0])):
+            raise InputFileError(
+                profile.path, profile.lines[k], 1, f"t_start must equal the previous t_end = {rows[k - 1, 1]!r}"
+            )
+    return rows
 
 
 def json_safe(value: Any) -> Any:
