@@ -67,7 +67,7 @@ def read_profile_csv(path: str | os.PathLike[str]) -> np.ndarray:
     for k in range(1, len(rows)):
         if abs(rows[k, 0] - rows[k - 1, 1]) > 1e-9 * max(1.0, abs(rows[k, 0])):
             raise InputFileError(
-                profile.path, profile.lines[k], 1, f"t_start must equal the previous t_end = {rows[k - 1, 1]!r}"
+                profile.path, profile.lines[k], 1, f"t_start must equal the previous t_end = {float(rows[k - 1, 1])!r}"
             )
     return rows
 
