@@ -398,3 +398,13 @@ def test_regression_numeric_state_with_symbolic_time():
     F = ca.Function("F", [ts], [ca.vertcat(*[o if isinstance(o, ca.SX) else ca.SX(o) for o in out])])
     num = np.array(analytic.propagate(REF_STATE, REF_BODY, REF_LOAD, 37.0), dtype=float)
     np.testing.assert_allclose(np.array(F(37.0)).ravel(), num, rtol=1e-12, atol=1e-14)
+
+
+def test_kernel_refuses_non_finite_results():
+    """Nothing returns NaN silently, at the kernel level too."""
+    with pytest.raises(ModelError, match="not finite"):
+        analytic.propagate((np.nan, *REF_STATE[1:]), REF_BODY, REF_LOAD, np.linspace(0, 1, 5))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with pytest.raises(ModelError, match="overflowed"):
+            analytic.final_state(REF_STATE, (10.0, 30.0, 25.0, 0.0, 100.0), [(0.0, 1e4, REF_LOAD)])

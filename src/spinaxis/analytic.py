@@ -264,7 +264,8 @@ def propagate(state, body, load, t, *, second_order=False, t_max=None, positions
             time_axis=second_order,
         )
         if chunked is not None:
-            return chunked
+            return _checked(chunked)
+        return _checked(_propagate(state, body, load, t, second_order, t_max, positions, {}))
     return _propagate(state, body, load, t, second_order, t_max, positions, {})
 
 
@@ -559,15 +560,18 @@ def propagate_schedule(state0, body, schedule, t, *, second_order=False, warn=Tr
 
 
 def _checked(arrays):
-    """The 12 output arrays, refused if any holds an inf or NaN (an unstable
-    spin integrated for too long overflows; never return that silently)."""
+    """The 12 outputs (None allowed), refused if any holds an inf or NaN:
+    never return that silently.  A non-finite input, or an unstable spin
+    integrated for so long that it overflows, is the cause."""
     arrays = tuple(arrays)
     for name, arr in zip(_NAMES, arrays):
+        if arr is None:
+            continue
         if not np.isfinite(np.sum(arr)):  # one reduction; the sum of finite values stays finite here
             if not np.all(np.isfinite(arr)):
                 raise ModelError(
-                    f"the closed form overflowed in {name}: the spin is unstable and the horizon too long "
-                    "for a small-angle solution"
+                    f"the closed form overflowed in {name}: an input is not finite, or the spin is unstable "
+                    "and the horizon too long for a small-angle solution"
                 )
     return arrays
 
@@ -575,7 +579,7 @@ def _checked(arrays):
 _NAMES = ("p", "q", "r", "psi", "phi", "theta", "v1", "v2", "v3", "x1", "x2", "x3")
 
 
-def final_state(state0, body, schedule, *, second_order=False, t_max=None, positions=True):
+def final_state(state0, body, schedule, *, second_order=False, t_max=None, positions=True, check=True):
     """State at the end of a schedule, for numpy arrays or CasADi symbols.
 
     This is the predictor of the optimiser (loads and the initial state may
@@ -599,6 +603,10 @@ def final_state(state0, body, schedule, *, second_order=False, t_max=None, posit
     positions : bool, optional
         If False, skip the displacements and return None for them (see
         :func:`propagate`).
+    check : bool, optional
+        Raise :class:`~spinaxis.errors.ModelError` on a non-finite result
+        (numpy).  False returns it as is, for a caller that reports the
+        offending cases itself (the Monte Carlo names them).
 
     Returns
     -------
@@ -621,6 +629,6 @@ def final_state(state0, body, schedule, *, second_order=False, t_max=None, posit
     numeric = not bk.any_casadi(*state0, *body, *(x for _, _, load in schedule for x in load), *durations)
     if numeric:
         chunked = _chunked(chain, state0, body, [load for _, _, load in schedule], 0.0)
-        if chunked is not None:
-            return chunked
+        out = chunked if chunked is not None else chain(state0, body, [load for _, _, load in schedule], None)
+        return _checked(out) if check else out
     return chain(state0, body, [load for _, _, load in schedule], None)

@@ -661,7 +661,8 @@ def _closed_form_metrics(plan: Plan, deltas: dict[str, Any], n: int) -> tuple[di
 
     state, body, schedule = case_inputs(plan, deltas)
     # The terminal metrics need no displacement: skip it (a third of the cost).
-    final = analytic.final_state(state, body, schedule, positions=False)
+    # check=False: non-finite cases are reported below, by case number.
+    final = analytic.final_state(state, body, schedule, positions=False, check=False)
     values = metrics_from_state(state, final, body)
     metrics = {name: np.array(np.broadcast_to(values[name], (n,)), dtype=float) for name in METRIC_NAMES}
     unstable = np.broadcast_to(analytic.is_unstable(body, state[2]), (n,))
