@@ -31,7 +31,7 @@ evaluates both and selects with ``if_else`` (both branches kept finite).
 
 from __future__ import annotations
 
-from math import comb, factorial
+from math import factorial
 
 import numpy as np
 
@@ -89,30 +89,38 @@ def dd_exp(nodes, t, *, t_max=None):
 # --------------------------------------------------------------------------
 
 
+def _node_residue(mj, inverses):
+    """Residue coefficients of one node of multiplicity ``mj``.
+
+    ``inverses`` lists ``(1 / (z_j - z_l), m_l)`` for the other nodes.
+    ``prod_l (d_l + eps)^-m_l = prod_l d_l^-m_l * sum_k (-eps)^k h_k``, with
+    ``h_k`` the complete homogeneous polynomials of the inverses (each
+    repeated ``m_l`` times); the result is ``a[n]``, the coefficient of order
+    ``mj - 1 - n`` divided by ``n!``."""
+    lead = 1.0
+    h = [1.0] + [0.0] * (mj - 1)
+    for inv, ml in inverses:
+        lead = lead * _power(inv, ml)
+        for _ in range(ml):
+            for k in range(1, mj):
+                h[k] = h[k] + inv * h[k - 1]
+    return [lead * h[mj - 1 - n] * ((-1.0) ** (mj - 1 - n) / factorial(n)) for n in range(mj)]
+
+
 def _residue_coefficients(zs, ms, guard=False):
     """Residue formula coefficients: DD = sum_j e^{z_j t} sum_n a[j][n] t^n.
 
     ``a[j][n]`` is the Taylor coefficient of order ``m_j - 1 - n`` of
-    ``prod_{l != j} (z - z_l)^{-m_l}`` at ``z_j``, divided by ``n!``.
-    Depends on the nodes only, not on t."""
+    ``prod_{l != j} (z - z_l)^{-m_l}`` at ``z_j``, divided by ``n!``
+    (:func:`_node_residue`).  Depends on the nodes only, not on t."""
     out = []
     for j, (zj, mj) in enumerate(zip(zs, ms)):
-        coeffs = [1.0] + [0.0] * (mj - 1)
+        inverses = []
         for l, (zl, ml) in enumerate(zip(zs, ms)):
-            if l == j:
-                continue
-            delta = zj - zl
-            if guard:
-                delta = bk.safe_denominator(delta, 1e-300)
-            inv = 1.0 / delta
-            # (delta + eps)^(-m) = delta^-m sum_k C(m+k-1, k) (-eps/delta)^k
-            series = []
-            term = _power(inv, ml)
-            for k in range(mj):
-                series.append(comb(ml + k - 1, k) * term)
-                term = term * (-inv)
-            coeffs = [sum((coeffs[a] * series[k - a] for a in range(k + 1)), 0.0) for k in range(mj)]
-        out.append([coeffs[mj - 1 - n] * (1.0 / factorial(n)) for n in range(mj)])
+            if l != j:
+                delta = bk.safe_denominator(zj - zl, 1e-300) if guard else zj - zl
+                inverses.append((1.0 / delta, ml))
+        out.append(_node_residue(mj, inverses))
     return out
 
 
@@ -352,16 +360,7 @@ class ExpBasis:
             with np.errstate(all="ignore"):
                 self._inv[(a, b)] = 1.0 / (self.nodes[a] - self.nodes[b])
             self._inv[(b, a)] = -self._inv[(a, b)]
-            self._inv[(a, b, 1)] = self._inv[(a, b)]
-            self._inv[(b, a, 1)] = self._inv[(b, a)]
         return self._inv[(a, b)]
-
-    def _inverse_power(self, a, b, m):
-        """(z_a - z_b)^-m, cached."""
-        key = (a, b, m)
-        if key not in self._inv:
-            self._inv[key] = self._inverse(a, b) if m == 1 else self._inverse_power(a, b, m - 1) * self._inverse(a, b)
-        return self._inv[key]
 
     def _residues(self, keys, ms):
         """As :func:`_residue_coefficients`, with cached inverse differences
@@ -372,26 +371,7 @@ class ExpBasis:
             others = tuple(sorted((kl, ml) for l, (kl, ml) in enumerate(zip(keys, ms)) if l != j))
             memo = ("residue", kj, mj, others)
             if memo not in self._inv:
-                if mj == 1:
-                    c = 1.0
-                    for kl, ml in others:
-                        c = c * self._inverse_power(kj, kl, ml)
-                    self._inv[memo] = [c]
-                else:
-                    # prod_l (d_l + eps)^-m_l = prod_l d_l^-m_l * sum_k (-eps)^k h_k(1/d),
-                    # h_k the complete homogeneous polynomials of the inverses
-                    # (each repeated m_l times).
-                    lead = 1.0
-                    h = [1.0] + [0.0] * (mj - 1)
-                    for kl, ml in others:
-                        lead = lead * self._inverse_power(kj, kl, ml)
-                        inv = self._inverse(kj, kl)
-                        for _ in range(ml):
-                            for k in range(1, mj):
-                                h[k] = h[k] + inv * h[k - 1]
-                    self._inv[memo] = [
-                        lead * h[mj - 1 - n] * ((-1.0) ** (mj - 1 - n) / factorial(n)) for n in range(mj)
-                    ]
+                self._inv[memo] = _node_residue(mj, [(self._inverse(kj, kl), ml) for kl, ml in others])
             out.append(self._inv[memo])
         return out
 
