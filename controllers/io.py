@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import json
-import math
 import os
-from typing import Any
 
 import numpy as np
 
 from spinaxis.errors import InputFileError
+from spinaxis.jsonio import json_safe, write_json
 
 __all__ = ["PROFILE_COLUMNS", "write_profile_csv", "read_profile_csv", "write_summary_json", "json_safe"]
 
@@ -72,34 +70,6 @@ def read_profile_csv(path: str | os.PathLike[str]) -> np.ndarray:
     return rows
 
 
-def json_safe(value: Any) -> Any:
-    """Plain JSON values: numpy scalars and arrays converted, NaN and inf as None.
-
-    Parameters
-    ----------
-    value : any
-        Nested dicts, lists, numbers, strings.
-
-    Returns
-    -------
-    any
-    """
-    if isinstance(value, dict):
-        return {str(k): json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return json_safe(value.tolist())
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        number = float(value)
-        return number if math.isfinite(number) else None
-    return value
-
-
 def write_summary_json(summary: dict, path: str | os.PathLike[str]) -> str:
     """Write an optimisation summary as JSON.
 
@@ -115,7 +85,5 @@ def write_summary_json(summary: dict, path: str | os.PathLike[str]) -> str:
     str
         The path written.
     """
-    with open(path, "w", encoding="utf-8") as handle:
-        json.dump(json_safe(summary), handle, indent=2, allow_nan=False)
-        handle.write("\n")
+    write_json(path, summary)
     return os.fspath(path)

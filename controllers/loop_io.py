@@ -10,32 +10,18 @@ so the plant can be re-integrated from the file with the ``[truth]`` loads.
 from __future__ import annotations
 
 import csv
-import json
 import math
 import os
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from spinaxis.errors import InputFileError
+from spinaxis.jsonio import write_json
 
 from .loop import ClosedLoopResult
 
 __all__ = ["write_run", "read_run", "write_summary"]
-
-
-def _json_safe(value: Any) -> Any:
-    if isinstance(value, (float, np.floating)):
-        value = float(value)
-        return value if math.isfinite(value) else None
-    if isinstance(value, (np.integer,)):
-        return int(value)
-    if isinstance(value, dict):
-        return {str(k): _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple, np.ndarray)):
-        return [_json_safe(v) for v in value]
-    return value
 
 
 def write_run(result: ClosedLoopResult, path: str | os.PathLike[str]) -> Path:
@@ -97,6 +83,4 @@ def write_summary(result: ClosedLoopResult, path: str | os.PathLike[str]) -> Pat
     -------
     Path
     """
-    path = Path(path)
-    path.write_text(json.dumps(_json_safe(result.summary), indent=2) + "\n")
-    return path
+    return write_json(path, result.summary)

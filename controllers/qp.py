@@ -180,7 +180,6 @@ def _polygon_start(qp: CondensedQP, x: np.ndarray, offsets, solver_for, inscribe
     QP; the circumscribed one (facets tangent to it) contains the disk, so
     its infeasibility proves that the linearised problem is infeasible.
     """
-    n = x.shape[0]
     angles = 2.0 * np.pi * np.arange(_POLYGON_SIDES) / _POLYGON_SIDES
     normals = np.column_stack([np.cos(angles), np.sin(angles)])
     apothem = math.cos(math.pi / _POLYGON_SIDES) if inscribed else 1.0

@@ -20,6 +20,7 @@ CORE_MODULES = [
     "spinaxis.simulate",
     "spinaxis.plots",
     "spinaxis.sweep",
+    "spinaxis.jsonio",
 ]
 
 

@@ -8,14 +8,13 @@ delegated to :mod:`spinaxis.plots` (imported lazily, it pulls in matplotlib).
 from __future__ import annotations
 
 import importlib
-import json
-import math
 import os
 import time
 from pathlib import Path
 from typing import Any
 
 from . import __version__
+from .jsonio import json_safe, write_json
 from .scenario import Scenario, default_scenario
 from .simulate import simulate
 from .trajectory import METRIC_NAMES, Trajectory, max_abs_difference, terminal_metrics
@@ -26,17 +25,6 @@ __all__ = ["DEMO_MODELS", "run_demo", "format_summary"]
 DEMO_MODELS = ("analytic", "numeric")
 
 _KERNEL_MODULES = {"analytic": "spinaxis.analytic", "numeric": "spinaxis.truth"}
-
-
-def _json_safe(value: Any) -> Any:
-    """Replace non-finite floats (invalid JSON) by ``None``, recursively."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    return value
 
 
 def _timed_simulation(scenario: Scenario, model: str) -> tuple[Trajectory, float]:
@@ -121,10 +109,9 @@ def run_demo(
         "figures": figures,
         "steps": steps,
     }
-    summary = _json_safe(summary)
     summary_path = out / "summary.json"
-    summary["summary"] = str(summary_path)
-    summary_path.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    summary = json_safe({**summary, "summary": str(summary_path)})
+    write_json(summary_path, summary)
     return summary
 
 

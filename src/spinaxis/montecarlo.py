@@ -39,7 +39,6 @@ approximation predicts (second order in the angles: see :func:`verify_cases`).
 from __future__ import annotations
 
 import csv
-import json
 import math
 import os
 import time
@@ -853,9 +852,9 @@ class MonteCarloResult:
         -------
         Path
         """
-        path = Path(path)
-        path.write_text(json.dumps(self.to_dict(), indent=2) + "\n", encoding="utf-8")
-        return path
+        from .jsonio import write_json
+
+        return write_json(path, self.to_dict())
 
     def write_samples(self, path: str | os.PathLike[str]) -> Path:
         """Write the per-case inputs and metrics as a ``.npz`` archive.
