@@ -431,12 +431,11 @@ class Plan:
 
 
 def _resolve_sections(scenario: Scenario) -> tuple[DispersionsSection, MonteCarloSection]:
-    raw = scenario.raw
-    disp = raw.get("dispersions")
-    mc = raw.get("montecarlo")
+    from .scenario import section_settings
+
     return (
-        DispersionsSection.model_validate(disp) if disp is not None else DispersionsSection(),
-        MonteCarloSection.model_validate(mc) if mc is not None else MonteCarloSection(),
+        section_settings(scenario, "dispersions", DispersionsSection),
+        section_settings(scenario, "montecarlo", MonteCarloSection),
     )
 
 

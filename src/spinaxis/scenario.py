@@ -64,6 +64,7 @@ from .model import (
 
 __all__ = [
     "DEFAULT_SCENARIO_TOML",
+    "section_settings",
     "KEY_COMMENTS",
     "Real",
     "PositiveReal",
@@ -285,6 +286,29 @@ class TimeSection(Section):
 
     duration: PositiveReal = 60.0
     steps: Annotated[int, Strict(), Field(ge=2)] = 2001
+
+
+def section_settings(scenario: Any, name: str, model: type[BaseModel]) -> Any:
+    """A later feature's section of a scenario as its pydantic model.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A validated scenario (or any object with a ``raw`` dict).
+    name : str
+        Section name, e.g. ``"control"``.
+    model : type
+        The section's :class:`Section` subclass.
+
+    Returns
+    -------
+    Section
+        The file's table validated by ``model``, or ``model()`` (its
+        defaults) when the scenario has no such section.
+    """
+    raw = getattr(scenario, "raw", None) or {}
+    values = raw.get(name)
+    return model() if values is None else model.model_validate(values)
 
 
 from .scenario_dispersion import DispersionsSection, MonteCarloSection, optional_section  # noqa: E402 - needs Section

@@ -40,7 +40,7 @@ from typing import Annotated, Any
 
 from pydantic import Field, Strict, model_validator
 
-from .scenario import KEY_COMMENTS, NonNegativeReal, PositiveReal, Section, fail
+from .scenario import KEY_COMMENTS, section_settings, NonNegativeReal, PositiveReal, Section, fail
 
 __all__ = [
     "AXES",
@@ -204,10 +204,7 @@ def control_settings(scenario: Any) -> ControlSection:
         The file's ``[control]`` table; :class:`ControlSection` defaults
         when the scenario has none.
     """
-    raw = getattr(scenario, "raw", {}) or {}
-    if raw.get("control") is None:
-        return ControlSection()
-    return ControlSection.model_validate(raw["control"])
+    return section_settings(scenario, "control", ControlSection)
 
 
 KEY_COMMENTS.update(

@@ -37,7 +37,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Strict, model_validator
 
-from .scenario import KEY_COMMENTS, NonNegativeReal, PositiveReal, Section, fail, vector
+from .scenario import KEY_COMMENTS, section_settings, NonNegativeReal, PositiveReal, Section, fail, vector
 
 __all__ = [
     "SensorsSection",
@@ -157,12 +157,6 @@ KEY_COMMENTS.update(
 )
 
 
-def _section(scenario: Any, name: str, model: type[Section]) -> Any:
-    raw = getattr(scenario, "raw", None) or {}
-    values = raw.get(name)
-    return model() if values is None else model.model_validate(values)
-
-
 def sensors_section(scenario: Any) -> SensorsSection:
     """The ``[sensors]`` section of a scenario, defaults filled in.
 
@@ -176,7 +170,7 @@ def sensors_section(scenario: Any) -> SensorsSection:
     -------
     SensorsSection
     """
-    return _section(scenario, "sensors", SensorsSection)
+    return section_settings(scenario, "sensors", SensorsSection)
 
 
 def estimator_section(scenario: Any) -> EstimatorSection:
@@ -192,4 +186,4 @@ def estimator_section(scenario: Any) -> EstimatorSection:
     -------
     EstimatorSection
     """
-    return _section(scenario, "estimator", EstimatorSection)
+    return section_settings(scenario, "estimator", EstimatorSection)

@@ -33,7 +33,7 @@ from typing import Annotated, Any
 from pydantic import Field, Strict, model_validator
 
 from .model import triangle_violation
-from .scenario import KEY_COMMENTS, NonNegativeReal, PositiveReal, Section, fail, vector
+from .scenario import KEY_COMMENTS, section_settings, NonNegativeReal, PositiveReal, Section, fail, vector
 from .scenario_dispersion import optional_section
 
 __all__ = ["CONTROLLERS", "LoopSection", "TruthSection", "loop_settings", "truth_settings"]
@@ -109,12 +109,6 @@ class TruthSection(Section):
         return self
 
 
-def _section(scenario: Any, name: str, model: type[Section]) -> Any:
-    raw = getattr(scenario, "raw", None) or {}
-    values = raw.get(name)
-    return model() if values is None else model.model_validate(values)
-
-
 def loop_settings(scenario: Any) -> LoopSection:
     """The ``[loop]`` section of a scenario, defaults filled in.
 
@@ -127,7 +121,7 @@ def loop_settings(scenario: Any) -> LoopSection:
     -------
     LoopSection
     """
-    return _section(scenario, "loop", LoopSection)
+    return section_settings(scenario, "loop", LoopSection)
 
 
 def truth_settings(scenario: Any) -> TruthSection:
@@ -142,7 +136,7 @@ def truth_settings(scenario: Any) -> TruthSection:
     -------
     TruthSection
     """
-    return _section(scenario, "truth", TruthSection)
+    return section_settings(scenario, "truth", TruthSection)
 
 
 KEY_COMMENTS.update(
