@@ -38,6 +38,7 @@ extensions = [
     "spinaxis_scenario",
     "spinaxis_notebooks",
     "spinaxis_cli",
+    "spinaxis_equations",
 ]
 
 root_doc = "index"
