@@ -10,7 +10,7 @@ run:
    closed form of :mod:`spinaxis.burn`, its default of one interval per
    thrust-table segment) against :func:`spinaxis.truth.propagate_schedule`
    (``solve_ivp``, DOP853, rtol 1e-10, atol 1e-12, the burning equations of
-   BURN.md), for N = 1e3, 1e4, 1e5.  Goal: at least 100x faster at N = 1e4.
+   docs/theory/burn.md), for N = 1e3, 1e4, 1e5.  Goal: at least 100x faster at N = 1e4.
    Each row also gives the accuracy, as the largest difference over the
    samples relative to the motion (the largest change of the variable over
    the run) of the rates, the attitude and the velocity; the goal of those is

@@ -12,7 +12,7 @@ The scenarios, in the same run:
 
 * ``constant-mass``: the seed's case with the mismatched ``[truth]`` plant
   of ``tests/test_closedloop.py`` (the MPC's predictor is built once);
-* ``burning``: the burning default (BURN.md) with the plant of
+* ``burning``: the burning default (docs/theory/burn.md) with the plant of
   ``tests/test_closedloop_burn.py`` (transverse inertias 3 % off at ignition
   and at burnout, 2.7 N m of unknown torque): the MPC's predictor follows
   the burn, one segment map per control period.

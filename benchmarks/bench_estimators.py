@@ -20,9 +20,10 @@ and, for the ukf, ``lam`` unknown (sigma 100 N m s).
    ``mode="direct"`` (one :func:`spinaxis.analytic.propagate` call on all
    sigma points per step).
 3. **The same ukf with a solve_ivp process function**: the same small-angle
-   equations (MODEL.md, LTI form: ``p' = M1/D1 - a1 q``, ``q' = M2/D2 +
-   a2 p``, ``psi' = p + r0 phi``, ``phi' = q - r0 psi`` with ``a1, a2`` from
-   each sigma point's ``lam``) integrated over each step by one
+   equations (docs/theory/linear.md, eq. (eq-linear-model):
+   ``p' = M1/D1 - a1 q``, ``q' = M2/D2 + a2 p``, ``psi' = p + r0 phi``,
+   ``phi' = q - r0 psi`` with ``a1, a2`` from each sigma point's ``lam``)
+   integrated over each step by one
    :func:`scipy.integrate.solve_ivp` call on all 15 sigma points at once
    (DOP853, rtol 1e-10, atol 1e-12, vectorised right-hand side), measured in
    the same run on the first steps of the same data.  The estimates of the

@@ -2,7 +2,7 @@
 """Benchmark of the torque-profile optimiser.
 
 Measured in one run, on the constant-mass example (the seed's 60 s burn as
-constant loads) and on the burning default scenario (BURN.md: 12 kN for
+constant loads) and on the burning default scenario (docs/theory/burn.md: 12 kN for
 57 s with a 3 s tail-off, inertias and mass falling, jet damping), effort
 cost, the default tolerances coning 1e-5 rad/s, drift 1e-3 m/s, pointing
 1e-4 rad:

@@ -314,7 +314,8 @@ class SpinFilter(ABC):
         The trajectory is the filter's posterior ``p, q, psi, phi``, the
         known spin ``r(t), theta(t)`` and a velocity that carries the
         linear model's ``w' = e^{i theta} (f - i f3 Gamma) / m``,
-        ``v3' = (f3 - Im(conj(f) Gamma)) / m`` (MODEL.md) along the
+        ``v3' = (f3 - Im(conj(f) Gamma)) / m`` (docs/theory/linear.md,
+        eq. (eq-linear-model)) along the
         estimated attitude (trapezoid rule); the estimated velocity
         ``e^{i theta} u`` replaces ``w`` when the filter has it.
         """

@@ -2,7 +2,7 @@ r"""The filters' model-error budget: the inertia's uncertainty as consider param
 
 The process models (:mod:`spinaxis.estimators.process`) take the inertias
 ``D1, D2, D3`` of ``[body]`` as exact.  When the plant's differ, by
-``D_i (1 + delta_i)``, Euler's equations (MODEL.md, "Governing equations")
+``D_i (1 + delta_i)``, Euler's equations (seed eq. (1))
 written with the model's inertias hold an extra torque on the transverse
 axes:
 

@@ -5,8 +5,9 @@ its matrices at every step and keeps the record of the run.
 
 * **Predict**: ``x^- = F x + c``, ``P^- = F P F^T + Q`` with ``F, c, Q``
   from :class:`~spinaxis.estimators.process.LinearProcessModel` (the exact
-  Van Loan discretisation of MODEL.md's LTI model over the step, cached
-  per dt; in a burn, BURN.md's time-varying model frozen on each step, with
+  Van Loan discretisation of the LTI model of docs/theory/linear.md over the
+  step, eq. (eq-van-loan), cached per dt; in a burn, the time-varying model
+  of docs/theory/burn.md frozen on each step, with
   the burn's spin and its known thrust and misalignment torque);
   ``P^-`` is symmetric to rounding and is stored symmetrised.  A known
   control torque ``u`` held over the step (:meth:`KalmanEstimator.predict`)

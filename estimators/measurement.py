@@ -99,8 +99,8 @@ class MeasurementModel:
       ``attitude_noise``;
     * velocity sensor (inertial): ``vel_x + i vel_y = e^{i theta(t)} u`` with
       the known spin angle ``theta(t)`` (``theta0 + r0 t`` without a burn,
-      :class:`~spinaxis.estimators.spin.SpinHistory`; MODEL.md: ``w = e^{i
-      theta} u``), noise ``velocity_noise``.
+      :class:`~spinaxis.estimators.spin.SpinHistory`; docs/theory/linear.md:
+      ``w = e^{i theta} u``), noise ``velocity_noise``.
 
     ``R`` is diagonal: the sensors' noises are independent.
     """

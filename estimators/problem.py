@@ -14,16 +14,16 @@ The state is a subset of, in this order (:data:`STATE_ORDER`)::
 * ``p, q`` (rad/s) and ``psi, phi`` (rad): transverse rates and 3-1-2 angles,
   always estimated;
 * ``u_re, u_im`` (m/s): the transverse velocity ``u = e^{-i theta} (v1 + i
-  v2)`` in the frame turning with ``theta = theta0 + r0 t`` (MODEL.md, "The
-  same model as a linear time-invariant system"), kf only, optional;
+  v2)`` in the frame turning with ``theta = theta0 + r0 t``
+  (docs/theory/linear.md, eq. (eq-linear-model)), kf only, optional;
 * ``M1, M2`` (N m): the unknown transverse disturbance torques, random
   constants (or random walks) offset from the scenario's ``[loads].torque``,
   which is their prior mean;
 * ``lam`` (N m s): the effective axial gyrostatic momentum, ukf only, when
   its prior sigma is > 0;
-* ``nozzle`` (m): the nozzle distance at ignition of a burn (BURN.md's
-  ``le0``, the burnout value shifted with it), which sets the jet damping;
-  ukf only, when its prior sigma is > 0;
+* ``nozzle`` (m): the nozzle distance at ignition of a burn (the ``le0`` of
+  docs/theory/burn.md, "Symbols"; the burnout value shifted with it), which
+  sets the jet damping; ukf only, when its prior sigma is > 0;
 * ``bias_p, bias_q`` (rad/s): constant gyro biases, when their prior sigma
   is > 0.
 

@@ -8,7 +8,8 @@ steps with the closed form of :mod:`spinaxis.analytic`.  The state layout is
 Linear process model (kf)
 -------------------------
 On a load segment with force ``f`` the rows ``p, q, psi, phi`` (and ``u``)
-of the linear model ``x' = A x + B [M1, M2, f1, f2, f3]`` (MODEL.md) do not
+of the linear model ``x' = A x + B [M1, M2, f1, f2, f3]`` (docs/theory/linear.md,
+eq. (eq-linear-model)) do not
 depend on ``Re rho, Im rho, v3, x3``, so the matching block of
 ``expm(A dt)`` is the exponential of the block: :func:`spinaxis.linear.discretise`
 gives the exact transition of the estimated states, and its input matrix
@@ -20,7 +21,7 @@ boundary the torque states jump by the change of the prior mean
 Closed-form process model (ukf)
 -------------------------------
 The attitude block is propagated by the closed form
-(:func:`spinaxis.analytic.propagate`, MODEL.md eqs. (3), (6)-(11);
+(:func:`spinaxis.analytic.propagate`, seed eqs. (3), (6)-(11);
 :func:`closed_form_attitude`).  It is affine in ``(p, q, psi, phi, M1, M2)``
 for a given ``lam``; its matrix ``Phi(lam; dt)`` is evaluated by one
 vectorised closed-form call on Chebyshev nodes in ``lam`` and interpolated
@@ -138,7 +139,7 @@ class LinearProcessModel:
     ``L = w`` on the torque rows, by Van Loan's method
     (:func:`filterpy.common.van_loan_discretization`); otherwise ``Q = 0``.
 
-    **In a burn** (BURN.md) the linear model is time-varying.  A step is
+    **In a burn** (docs/theory/burn.md) the linear model is time-varying.  A step is
     split at the thrust table's rows (:meth:`EstimationProblem.spans`), and
     each piece ``[a, b]`` is exact for the model frozen on it:
     ``spinaxis.linear.frozen(body5, burn, load, (a + b)/2)`` gives the
@@ -375,7 +376,7 @@ def closed_form_attitude(x4, torque, lam, body5, r0, dt):
 
     Notes
     -----
-    One call of :func:`spinaxis.analytic.propagate` (MODEL.md eqs. (3),
+    One call of :func:`spinaxis.analytic.propagate` (seed eqs. (3),
     (6)-(11)) vectorised over the K rows.  The attitude block does not
     depend on ``theta``, the velocity or the force, which are set to 0.
     """
@@ -417,7 +418,8 @@ class ClosedFormTransition:
     the start of a step linearly to ``(p, q, psi, phi)`` at its end, so
     ``x_att[k+1] = Phi(lam; dt) [x_att[k]; M]`` with ``Phi`` of shape (4, 6).
     Its entries are entire functions of ``lam`` (they depend on it through
-    ``a1, a2`` and even functions of ``Omega``, MODEL.md "Closed forms").
+    ``a1, a2`` and even functions of ``Omega``, docs/theory/seed-model.md,
+    eq. (eq-even-basis)).
 
     Parameters
     ----------
@@ -595,7 +597,8 @@ class BurningTransition:
     Notes
     -----
     The closed form of the burn, :func:`spinaxis.analytic.final_state` with
-    ``burn=`` (BURN.md: adiabatic modes), on all points at once: ``lam``
+    ``burn=`` (docs/theory/burn.md, "The adiabatic closed form"), on all
+    points at once: ``lam``
     and the torques ``M1, M2`` as arrays in the body and the load, the
     nozzle distance in the burn's fields (``le0`` and ``le_bo`` shifted
     together), the spin at the piece's start from the known spin.  The
@@ -603,7 +606,8 @@ class BurningTransition:
     position, which start at 0.  A piece shorter than :data:`SHORT_PHASE`
     is propagated point by point by the exact discretisation of the linear
     model frozen at its midpoint (:func:`spinaxis.linear.frozen`,
-    :func:`spinaxis.linear.discretise`, the mean spin), BURN.md's fallback.
+    :func:`spinaxis.linear.discretise`, the mean spin): the fallback on a
+    piece too short for the adiabatic series (see :data:`SHORT_PHASE`).
     """
 
     def __init__(self, problem: EstimationProblem) -> None:

@@ -1,7 +1,7 @@
 r"""Sensors: measurement records, and their synthesis from the truth model.
 
-Sensor models (per sample, independent white Gaussian noise; MODEL.md
-symbols):
+Sensor models (per sample, independent white Gaussian noise; the symbols of
+docs/theory/seed-model.md):
 
 * **rate gyro**, at ``gyro_rate``: ``gyro = (p, q, r) + b + n``, with a
   constant bias ``b`` (``sensors.gyro_bias``) and ``n ~ N(0, gyro_noise^2 I)``;
@@ -432,7 +432,8 @@ def synthesize(
     Notes
     -----
     The truth is :func:`spinaxis.truth.propagate_schedule` (DOP853, rtol 1e-10,
-    atol 1e-12; with ``burn=scenario.burn()``, BURN.md's equations) at the
+    atol 1e-12; with ``burn=scenario.burn()``, the equations of
+    docs/theory/burn.md) at the
     union of all sample times.  Noise is drawn in a fixed
     order (gyro (Kg, 3), attitude (Ka, 2), velocity (Kv, 2) standard
     normals), so one seed always gives the same file.

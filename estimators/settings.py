@@ -112,7 +112,7 @@ class EstimatorSection(Section):
         Prior 1 sigma of the nozzle distance at ignition,
         ``propulsion.nozzle_distance[0]``, m (>= 0); the burnout value moves
         by the same amount.  The ukf estimates it when it is > 0: it sets
-        the jet damping ``mdot le^2`` (BURN.md).  It needs ``[propulsion]``
+        the jet damping ``mdot le^2`` (docs/theory/burn.md).  It needs ``[propulsion]``
         and the ukf (the kf refuses it).
     rate_sigma : float
         Prior 1 sigma of ``p, q`` at t = 0, rad/s (> 0).

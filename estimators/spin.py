@@ -1,8 +1,8 @@
 r"""The spin the filters hold as known: rate ``r(t)`` and angle ``theta(t)``.
 
-The estimators linearise about the spin (MODEL.md: ``r = r0``); they do not
+The estimators linearise about the spin (seed eq. (2): ``r = r0``); they do not
 estimate it.  Without a burn the spin is constant, ``r = r0`` and ``theta =
-theta0 + r0 t``.  In a burn (BURN.md) the axial inertia falls, the exit flow
+theta0 + r0 t``.  In a burn (docs/theory/burn.md) the axial inertia falls, the exit flow
 damps the spin and the thrust's misalignment adds an axial torque, so the
 spin follows ``d(D3 r)/dt = M3 - mdot re2 r``: :class:`SpinHistory` takes it
 from the core's burn solution (:func:`spinaxis.burn.coefficients`, built

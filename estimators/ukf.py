@@ -3,12 +3,13 @@ r"""Unscented Kalman filter with the closed form as its process function.
 The filter is :class:`filterpy.kalman.UnscentedKalmanFilter` with
 :class:`filterpy.kalman.MerweScaledSigmaPoints`.  Its process function
 ``fx`` propagates all ``2n + 1`` sigma points over a step at once with the
-closed form (MODEL.md eqs. (3), (6)-(11); see
+closed form (seed eqs. (3), (6)-(11); docs/theory/filters.md, "ukf: the
+closed form as the process function"; see
 :class:`~spinaxis.estimators.process.ClosedFormTransition`), so ``lam`` can
 be estimated jointly with the state and the disturbance torques: ``lam``
 enters the closed form nonlinearly, through ``a1, a2`` and ``Omega``.
 
-In a burn (``[propulsion]``, BURN.md) the process function is the closed
+In a burn (``[propulsion]``, docs/theory/burn.md) the process function is the closed
 form of the burn, :func:`spinaxis.analytic.final_state` with ``burn=`` over
 each step (split at the thrust table's rows), on all sigma points at once:
 ``lam``, the torques and the nozzle distance are arrays over the points, the

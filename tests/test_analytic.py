@@ -17,12 +17,12 @@ from spinaxis import analytic, linear, truth
 from spinaxis.errors import ModelError, UnstableSpinWarning
 from spinaxis.quantities import STATE_NAMES
 
-# MODEL.md "Accuracy to expect": the reference case.
+# docs/theory/seed-model.md, "Accuracy to expect against the truth model": the reference case.
 REF_BODY = (10.0, 10.0, 16.0, 1.5, 100.0)
 REF_LOAD = (0.02, -0.01, 0.0, 0.3, -0.2, 50.0)
 REF_STATE = (0.01, -0.005, 2.0, 0.01, -0.005, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
-# Every singular case of MODEL.md, plus near-singular neighbours:
+# Every singular case of docs/theory/seed-model.md, plus near-singular neighbours:
 # (name, body5, r0)
 SINGULAR = [
     ("reference", (10.0, 10.0, 16.0, 1.5, 100.0), 2.0),
@@ -61,7 +61,7 @@ def _relative_to_motion(a, b, initial):
 
 @pytest.mark.parametrize("name,body,r0", SINGULAR, ids=[c[0] for c in SINGULAR])
 def test_closed_form_equals_lti_matrix_exponential(name, body, r0):
-    """MODEL.md: the Van Loan exponential reproduces the closed forms to round-off."""
+    """docs/theory/linear.md: the Van Loan exponential reproduces the closed forms to round-off."""
     state = _state(r0)
     load = (0.02, -0.01, 0.0, 0.3, -0.2, 50.0)
     t = np.concatenate(([0.0, 1e-6, 1e-3], np.linspace(0.05, 30.0, 40)))
@@ -129,7 +129,7 @@ def test_singular_case_equals_its_limit(name, body, r0):
 
 
 def test_regression_thin_disc_axial_motion_is_finite():
-    """MODEL.md: the naive formulas give NaN for v3 and x3 of a thin disc
+    """docs/theory/seed-model.md: the naive formulas give NaN for v3 and x3 of a thin disc
     (D3 = 2 D1, lam = 0, so Omega = r0)."""
     body = (10.0, 10.0, 20.0, 0.0, 100.0)
     t = np.linspace(0, 60, 601)
@@ -140,9 +140,10 @@ def test_regression_thin_disc_axial_motion_is_finite():
 
 
 def test_regression_prolate_sign_trap():
-    """MODEL.md's trap: Omega = s1 s2, not sqrt(a1 a2).  For a prolate body
-    a1, a2 < 0, and the wrong root turns the nutation the wrong way; the
-    rates must follow the truth model to round-off (D1 = D2)."""
+    """The sign trap (docs/theory/seed-model.md): Omega = s1 s2, not
+    sqrt(a1 a2).  For a prolate body a1, a2 < 0, and the wrong root turns the
+    nutation the wrong way; the rates must follow the truth model to
+    round-off (D1 = D2)."""
     body = (16.0, 16.0, 10.0, 0.0, 100.0)
     t = np.linspace(0, 20, 201)
     ref = truth.propagate_schedule(REF_STATE, body, [(0.0, 20.0, REF_LOAD)], t).stack()
@@ -183,19 +184,19 @@ def test_truth_error_is_second_order_in_the_small_angles():
     for key in e1:
         ratio = e1[key] / e2[key]
         assert 3.6 < ratio < 4.4, (key, ratio)
-    # and the absolute level at the reference case (MODEL.md: 9e-5 rad of 0.03)
+    # and the absolute level at the reference case (docs/theory/seed-model.md: 9e-5 rad of 0.03)
     assert e1["angles"] < 1e-2
 
 
 def test_cosine_loss_cuts_axial_velocity_error_tenfold():
-    """Beyond the paper: the second-order axial term (MODEL.md)."""
+    """Beyond the paper: the second-order axial term (docs/theory/seed-model.md)."""
     t = np.linspace(0, 60, 2001)
     ref = truth.propagate_schedule(REF_STATE, REF_BODY, [(0.0, 60.0, REF_LOAD)], t).stack()
     first = analytic.propagate(REF_STATE, REF_BODY, REF_LOAD, t)
     second = analytic.propagate(REF_STATE, REF_BODY, REF_LOAD, t, second_order=True)
     e1 = np.max(np.abs(first[8] - ref[:, 8]))
     e2 = np.max(np.abs(second[8] - ref[:, 8]))
-    assert e1 > 1e-4  # the first-order error is really there (MODEL.md: ~5e-3 m/s)
+    assert e1 > 1e-4  # the first-order error is really there (docs/theory/seed-model.md: ~5e-3 m/s)
     assert e2 < e1 / 10
     x1 = np.max(np.abs(first[11] - ref[:, 11]))
     x2 = np.max(np.abs(second[11] - ref[:, 11]))
@@ -213,8 +214,8 @@ def test_cosine_loss_quadrature_paths_agree():
 
 
 def test_cosine_loss_is_the_integral_of_the_squared_cone_angle():
-    """J1 = integral |Gamma|^2 and J2 = integral J1 (MODEL.md's missing
-    cosine loss), against scipy quadrature of the closed-form angles."""
+    """J1 = integral |Gamma|^2 and J2 = integral J1 (the cosine loss of
+    docs/theory/seed-model.md), against scipy quadrature of the closed-form angles."""
     from scipy.integrate import cumulative_simpson
 
     t = np.linspace(0.0, 20.0, 4001)
@@ -322,7 +323,7 @@ def test_unstable_overflow_is_an_error_not_nan():
 
 
 def test_an_axial_torque_spins_the_body_up_as_the_truth_does():
-    """With M3 the spin changes (MODEL.md's M3 = 0 restriction is lifted by
+    """With M3 the spin changes (the seed's M3 = 0 restriction is lifted by
     the adiabatic closed form); the truth model is the reference."""
     load = (0.02, -0.01, 0.05, 0.3, -0.2, 50.0)
     t = np.linspace(0.0, 20.0, 401)

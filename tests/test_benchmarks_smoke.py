@@ -21,8 +21,8 @@ from spinaxis.quantities import STATE_NAMES
 #: rtol 1e-10), SI units.  The closed form is the exact first-order solution:
 #: rates agree to round-off (D1 = D2, M3 = 0, so r is constant) and r is
 #: exact; the rest differs by the second-order terms, measured at about 1/20
-#: of these bounds (psi 5e-7 rad, v3 1e-3 m/s, x3 0.03 m; MODEL.md,
-#: "Accuracy to expect").
+#: of these bounds (psi 5e-7 rad, v3 1e-3 m/s, x3 0.03 m; docs/theory/seed-model.md,
+#: "Accuracy to expect against the truth model").
 ACCURACY_BOUNDS = {
     "p": 1e-9,
     "q": 1e-9,

@@ -3,7 +3,8 @@
 References: the nonlinear truth model (spinaxis.truth, DOP853 at rtol 1e-11),
 the Fresnel-integral solution of a spin-up by an axial torque (Tsiotras and
 Longuski 1991, written out here with scipy.special.fresnel), the exact
-jet-damping decay of BURN.md, the seed's divided-difference closed form
+jet-damping decay of docs/theory/burn.md, "Checks that need no code of ours", the
+seed's divided-difference closed form
 (spinaxis.analytic) where the coefficients do not change, and a case-by-case
 loop for the vectorised final state.
 
@@ -128,9 +129,10 @@ def test_a_spin_up_matches_the_fresnel_solution() -> None:
     np.testing.assert_allclose(out.r, r0 + alpha * t, rtol=1e-13)
 
 
-def test_jet_damping_decays_the_rate_as_burn_md_says() -> None:
+def test_jet_damping_decays_the_rate_as_the_exact_solution_says() -> None:
     """|p + iq| = |p + iq|(0) exp(-int (D1' + mdot le^2)/D1) for a symmetric
-    body with no torque (BURN.md), to the closed form's accuracy (1e-6 here)."""
+    body with no torque (docs/theory/burn.md, "Checks that need no code of
+    ours"), to the closed form's accuracy (1e-6 here)."""
     motor = dataclasses.replace(BURNS["default"][0], thrust_offset=(0.0, 0.0), thrust_tilt=(0.0, 0.0))
     burn = motor.kernel(BODY)
     t = np.array([0.0, 20.0, 57.0, 59.0, 60.0, 70.0])
@@ -156,9 +158,10 @@ def test_an_axial_burn_follows_the_rocket_equation() -> None:
 
 
 def test_constant_coefficients_give_the_seed_closed_form() -> None:
-    """With no mass flow and constant loads the adiabatic form is MODEL.md's
-    closed form: checked against the divided-difference form to 1e-12 of
-    each component's motion, for a symmetric and a near-symmetric gyrostat."""
+    """With no mass flow and constant loads the adiabatic form is the seed's
+    closed form (docs/theory/seed-model.md): checked against the
+    divided-difference form to 1e-12 of each component's motion, for a
+    symmetric and a near-symmetric gyrostat."""
     t = np.linspace(0.0, 60.0, 601)
     state0 = (0.01, 0.005, 6.2832, 0.001, -0.002, 0.3, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0)
     load = (18.0, -4.0, 0.0, 42.0, 7.0, 12000.0)

@@ -3,8 +3,9 @@
 Timings are not judged (the machine decides them); what is judged: the JSON
 has its keys, each ratio is the quotient of the timings it names, each goal's
 PASS/FAIL follows from its measured value, and the burn predictor agreed with
-the burning truth model within the accuracy stated in BURN.md's terms (0.1 %
-of the motion for rates and attitude, 1 % for velocity) at every size.
+the burning truth model within the benchmark's accuracy goals (docs/benchmarks.md,
+"The burn": 0.1 % of the motion for rates and attitude, 1 % for velocity) at
+every size.
 """
 
 from __future__ import annotations

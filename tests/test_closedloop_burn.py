@@ -42,7 +42,7 @@ torque = [2.7, 0.0, 0.0]
 """
     + VELOCITY_SENSOR
 )
-#: The truth burning 3 % longer at the same impulse (BURN.md's dispersion, e = 0.03).
+#: The truth burning 3 % longer at the same impulse (the burn-time dispersion of docs/theory/burn.md, e = 0.03).
 LONGER = "[[0.0, 11650.485436893203], [58.71, 11650.485436893203], [61.8, 0.0]]"
 #: That plant flown to 65 s: both motors are out at the end (the model at 60 s, the plant at 61.8 s),
 #: and the kf lets its torque estimate walk (0.1 N m/sqrt(s)), since the unknown torque now changes
@@ -182,7 +182,7 @@ def test_horizon_predictor_is_the_burning_truth(k):
     predicted = (hz.c + hz.Js @ z + hz.Jd @ md + hz.Ju @ u).reshape(21, 6)
     reference = _truth_horizon(grid, body, burn, k, z, md, u, 21)
     # Stated tolerance, against each quantity's size over the horizon: 1e-4 (the small-angle limit of the
-    # attitude, BURN.md; rates and velocity are closer, 1e-8 and 1e-5).
+    # attitude, docs/theory/burn.md; rates and velocity are closer, 1e-8 and 1e-5).
     scale = np.abs(reference).max(axis=0)
     np.testing.assert_array_less(np.abs(predicted - reference).max(axis=0), 1e-4 * scale)
     if k == 295:

@@ -13,7 +13,7 @@ Errors are measured against the natural size of a divided difference of
 over the simplex of the nodes, so it never exceeds that for nodes on the
 imaginary axis).  Tolerances are stated per test.
 
-Nodes and cases are MODEL.md's (via the seven node keys of
+Nodes and cases are those of docs/theory/seed-model.md (via the seven node keys of
 ``spinaxis.analytic``): resonance ``Omega = r0``, no spin, ``Omega -> 0``,
 their near neighbours, repeated nodes with multiplicity, and seeded random
 nodes.  Every evaluation branch is exercised and seen to run: the residue
@@ -155,7 +155,8 @@ def test_the_recursion_reference_agrees_with_the_opitz_matrix_exponential(nodes,
 
 def test_the_reference_reproduces_known_closed_forms():
     """phi_1(w, t) = (e^{iwt} - 1)/(iw), phi_2(0, t) = t^2/2 and
-    e[z^m] = t^(m-1) e^{zt} / (m-1)! (MODEL.md's phi_k)."""
+    e[z^m] = t^(m-1) e^{zt} / (m-1)! (the seed model's phi_k, docs/theory/seed-model.md,
+    eq. (eq-phi-k))."""
     w, t = 1.3, 2.5
     with mp.workdps(60):
         iw, tt = mp.mpc(0, w), mp.mpf(t)
@@ -165,11 +166,12 @@ def test_the_reference_reproduces_known_closed_forms():
 
 
 # --------------------------------------------------------------------------
-# dd_exp at MODEL.md's singular cases and their neighbours
+# dd_exp at the seed model's singular cases and their neighbours
 # --------------------------------------------------------------------------
 
-#: (name, r0 rad/s, Omega rad/s): the cases of MODEL.md, "Cases a real
-#: implementation must survive", as coalescing nodes, with near neighbours.
+#: (name, r0 rad/s, Omega rad/s): the cases of docs/theory/seed-model.md, "The
+#: cases a real implementation must survive", as coalescing nodes, with near
+#: neighbours.
 SINGULAR_NODES = [
     ("well separated", 2.0, 1.35),
     ("resonance Omega = r0", 2.0, 2.0),

@@ -1,7 +1,7 @@
 """The model-error budget: the inertia's uncertainty as consider parameters.
 
 The sensitivity ``S`` is checked against Euler's equations written out here
-with perturbed inertias (MODEL.md, "Governing equations"), and the consider
+with perturbed inertias (seed eq. (1)), and the consider
 covariance against seeded truths whose inertias are drawn from the budget:
 the NEES of the filter with the budget lies in its chi-square bounds, the
 NEES of the same filter without it does not.
@@ -26,7 +26,7 @@ RUNS = 40
 
 
 def _euler_rates(inertia, lam, state, torque):
-    """``p', q'`` of Euler's equations (MODEL.md) for the inertias given."""
+    """``p', q'`` of Euler's equations (seed eq. (1)) for the inertias given."""
     d1, d2, d3 = inertia
     p, q, r = state
     m1, m2 = torque

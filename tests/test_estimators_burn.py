@@ -1,4 +1,4 @@
-"""The estimators on a burning body (BURN.md): synthetic data from the burning
+"""The estimators on a burning body (docs/theory/burn.md): synthetic data from the burning
 truth model, the kf's transition frozen per step, the spin it holds, and
 the keys that only some filters or scenarios accept.
 

@@ -56,7 +56,7 @@ BODIES = {
     "gyrostat": (1000.0, 1000.0, 1600.0, 700.0, 1200.0),
     "near-symmetric": (1000.0, 1040.0, 1600.0, 50.0, 1200.0),
     "prolate": (1600.0, 1600.0, 1000.0, 0.0, 1200.0),
-    # Resonance Omega = r0: D3 = 2 D1 with lam = 0 (MODEL.md, cases to survive).
+    # Resonance Omega = r0: D3 = 2 D1 with lam = 0 (docs/theory/seed-model.md, cases to survive).
     "resonance": (1000.0, 1000.0, 2000.0, 0.0, 1200.0),
 }
 

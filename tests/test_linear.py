@@ -29,7 +29,7 @@ BODIES = {
 
 
 def test_matrices_entries():
-    """Spot-check A and B against the equations of MODEL.md written by hand."""
+    """Spot-check A and B against the equations of docs/theory/linear.md written by hand."""
     a, b = linear.matrices(REF_BODY, 2.0, REF_LOAD)
     a1 = a2 = ((16.0 - 10.0) * 2.0 + 1.5) / 10.0
     f1, f2, f3, m = 0.3, -0.2, 50.0, 100.0
@@ -281,7 +281,8 @@ def test_linearisation_error_is_second_order(name):
 
 def test_linearisation_axial_velocity_error_is_second_order():
     """With thrust f3 the axial velocity misses the cosine loss
-    -(f3/2m) int |Gamma|^2 (MODEL.md): an eps^2 error that falls 4x."""
+    -(f3/2m) int |Gamma|^2 (docs/theory/seed-model.md, "Beyond the paper: the
+    cosine loss"): an eps^2 error that falls 4x."""
     body = BODIES["reference"]
     big, small = (_linearisation_errors(body, s, (0.3, -0.2, 50.0)) for s in (1.0, 0.5))
     assert abs(np.log2(big[8] / small[8]) - 2.0) < 0.05

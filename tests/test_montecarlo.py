@@ -432,7 +432,7 @@ def test_sensitivity_finds_the_driving_parameter() -> None:
 
 
 def test_verify_agrees_with_the_truth_within_the_small_angle_error() -> None:
-    # The default dispersions on the default scenario (MODEL.md: the closed
+    # The default dispersions on the default scenario (docs/theory/seed-model.md: the closed
     # form is exact to first order; the error is second order in the
     # attitude excursion eps, about 2e-3 rad here).
     result = mc.run(spinaxis.example_scenario("constant-mass"), cases=2000, seed=1, verify=4)

@@ -1,5 +1,5 @@
 """Monte Carlo of a burning body (spinaxis.montecarlo with ``[propulsion]``,
-BURN.md): the per-case burn, the statistics against the cases run one by one
+docs/theory/burn.md): the per-case burn, the statistics against the cases run one by one
 through ``spinaxis.simulate``, the redraws of non-physical motors, the
 burning truth spot-check and the spin changed by an axial torque.  Every
 random draw is seeded."""
@@ -228,7 +228,7 @@ def test_a_spin_changed_by_an_axial_torque_is_modelled(monkeypatch) -> None:
 
 def test_the_burning_spot_check_agrees_within_its_expected_error() -> None:
     # The default scenario (a burn) with the default dispersions: the
-    # burning truth (BURN.md) against the closed form.  The expected error
+    # burning truth (docs/theory/burn.md) against the closed form.  The expected error
     # is the small-angle eps^2 plus the predictor's truncation (1e-4 of the
     # rates' motion, 7e-4 of the attitude's).
     result = mc.run(spinaxis.default_scenario(), cases=2000, seed=2, verify=2, executor=1)

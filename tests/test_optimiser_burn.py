@@ -104,7 +104,7 @@ def test_burn_predictor_follows_the_burning_truth_model():
 
 
 def test_spin_changing_map_with_constant_coefficients_is_the_seed_closed_form():
-    # Two independent closed forms of the constant-mass example: MODEL.md's
+    # Two independent closed forms of the constant-mass example: the seed's
     # (condensed per piece) and the adiabatic one of spinaxis.burn.
     problem = design_problem(example_scenario("constant-mass"), segments=8)
     body = problem.bodies[0]

@@ -1,6 +1,6 @@
 """The burn physics on the truth model, against checks that need no code of ours.
 
-BURN.md, "Checks that need no code of ours": the rocket equation for an
+docs/theory/burn.md, "Checks that need no code of ours": the rocket equation for an
 axial burn, and the exact jet-damping decay of a symmetric body's transverse
 rate.  The references are closed-form expressions evaluated here, and a
 high-resolution quadrature of the damping exponent.
@@ -83,7 +83,7 @@ def test_jet_damping_decays_the_transverse_rate_exactly() -> None:
     propellant = IMPULSE / (G0 * 290.0)
 
     def rate(s):
-        """(D1' + mdot le^2) / D1 from BURN.md's symbols, written out here."""
+        """(D1' + mdot le^2) / D1 from the symbols of docs/theory/burn.md, written out here."""
         mdot = float(np.interp(s, [0.0, 57.0, 60.0, 70.0], [12000.0, 12000.0, 0.0, 0.0])) / (G0 * 290.0)
         c = float(_consumed(s))
         inertia, speed = 1000.0 - 150.0 * c, -150.0 * mdot / propellant

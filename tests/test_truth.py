@@ -14,7 +14,7 @@ import pytest
 from spinaxis import truth
 from spinaxis.errors import ModelError, SpinaxisError
 
-# MODEL.md reference case: D1 = D2 = 10, D3 = 16, lam = 1.5, m = 100 kg.
+# The reference case of docs/theory/seed-model.md: D1 = D2 = 10, D3 = 16, lam = 1.5, m = 100 kg.
 REF_BODY = (10.0, 10.0, 16.0, 1.5, 100.0)
 REF_LOAD = (0.02, -0.01, 0.0, 0.3, -0.2, 50.0)
 REF_STATE = (0.01, -0.005, 2.0, 0.01, -0.02, 0.3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -163,7 +163,7 @@ def test_torque_free_invariants(case):
 
 
 def test_euler_and_quaternion_agree_on_reference_case():
-    """MODEL.md reference case over 60 s.  Output every 2.5 s, i.e. 5 rad of spin
+    """The reference case of docs/theory/seed-model.md over 60 s.  Output every 2.5 s, i.e. 5 rad of spin
     between samples, so theta must be unwrapped from the dense solution, not
     from the samples."""
     t = np.linspace(0.0, 60.0, 25)

@@ -136,7 +136,7 @@ def test_the_default_burn_is_valid_and_carries_its_estimate() -> None:
 
 
 def test_a_singular_case_stays_valid_when_the_estimate_says_so() -> None:
-    # No spin (MODEL.md's r0 = 0 case) over a short run with small rates.
+    # No spin (the r0 = 0 case of docs/theory/seed-model.md) over a short run with small rates.
     scenario = _with_initial(rates=(1e-4, 0.0, 0.0))
     short = np.linspace(0.0, 0.5, 101)
     with warnings.catch_warnings():

@@ -20,7 +20,7 @@ can be timed.
 
 A scenario with ``[propulsion]`` is designed on the burn: the predictor is
 the burn's closed form (:mod:`spinaxis.burn`, exactly affine in the control
-torques) and the truth model integrates the burning body (BURN.md).
+torques) and the truth model integrates the burning body (docs/theory/burn.md).
 
 Truth-model correction
     The closed form is a small-angle solution; its terminal drift differs

@@ -8,7 +8,7 @@ happens inside the problem:
   ``x_next = seg(x, M1, M2)`` (:func:`segment_map`: the closed form with
   numeric duration, symbolic state and torques), chained over the control
   segments overlaid on the disturbance breakpoints (:func:`control_pieces`;
-  segments chain exactly, MODEL.md "Where the model is used").  For numeric
+  segments chain exactly, docs/theory/optimiser.md, "The predictor").  For numeric
   segment times the final state is exactly affine in the torques, so
   :func:`condensed_map` evaluates the chain and its Jacobian once:
   ``x_T = c + J u``.  :func:`segment_predictor` is the chain itself.
@@ -480,7 +480,7 @@ def pulse_predictor(problem: DesignProblem, case: Case, signs: Sequence[Sequence
     the torque history, so with ``S_j(t)`` the final-state response to a
     unit torque on axis ``j`` switched on at ``t`` and held to the end
     (the closed form with the symbolic duration ``T - t`` and the symbolic
-    spin phase ``theta0 + r0 t``, MODEL.md "Where the model is used"),
+    spin phase ``theta0 + r0 t``; docs/theory/optimiser.md, "The predictor"),
 
     .. math::
 

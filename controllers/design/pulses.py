@@ -155,7 +155,7 @@ def _fine_segments(problem: DesignProblem) -> int:
     """Segments resolving the shortest spin or nutation period.
 
     The nutation frequency is ``|Omega| = |s1 s2|`` with ``s1 = sqrt(a1)``,
-    ``s2 = sqrt(a2)`` (MODEL.md, "Closed forms").
+    ``s2 = sqrt(a2)`` (docs/theory/seed-model.md, eq. (eq-nutation-frequency)).
     """
     periods = [2.0 * math.pi / abs(problem.r0)] if problem.r0 != 0.0 else []
     for body in problem.bodies:

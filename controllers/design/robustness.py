@@ -1,7 +1,8 @@
 """Robustness to the burn time: what a robust design achieves as the dispersion grows.
 
 A solid motor's burn time varies with its grain temperature at constant
-total impulse (BURN.md, "Burn-time dispersion"), and a profile designed for
+total impulse (docs/theory/burn.md, "The equations of motion of a burning
+body": burn-time dispersion), and a profile designed for
 the nominal burn keeps little of its reduction when the burn ends earlier
 or later.  ``[control.robust] burn_time`` adds the corners at ``+-level``
 sigma to the design problem (:func:`~spinaxis.controllers.design.problem.robust_corners`),

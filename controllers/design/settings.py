@@ -118,7 +118,7 @@ class RobustSection(Section):
     rotor_momentum`` (relative, so it needs a non-zero
     ``body.rotor_momentum``); ``burn_time`` stretches the motor's burn by
     ``1 +- level * burn_time`` at constant total impulse
-    (:meth:`spinaxis.propulsion.Propulsion.with_burn_time`, BURN.md), so it
+    (:meth:`spinaxis.propulsion.Propulsion.with_burn_time`, docs/theory/burn.md), so it
     needs a ``[propulsion]`` section.  The design must meet the tolerances
     at every corner of that box and at the nominal body; a burn-time corner
     is checked at its own burnout and at the end of its horizon

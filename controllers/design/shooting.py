@@ -1,8 +1,8 @@
 """The baseline: the same design problem by multiple shooting with a CasADi integrator.
 
 This is how a CasADi user would transcribe the problem without closed forms:
-the linearised equations of motion (MODEL.md, "The same model as a linear
-time-invariant system", :func:`spinaxis.linear.matrices`) integrated by
+the linearised equations of motion (docs/theory/linear.md,
+eq. (eq-linear-model); :func:`spinaxis.linear.matrices`) integrated by
 ``casadi.integrator`` (CVODES by default) over every constant-load piece,
 with the states at the piece boundaries as decision variables and
 continuity constraints between them.  Cost, bounds, slacks, impulse budget
@@ -20,7 +20,7 @@ integrated on ``[0, 1]`` with its duration as a parameter, so one integrator
 serves every piece.
 
 A burn (or an axial torque) makes the linearised model time-varying
-(BURN.md): at every instant its matrices are those of
+(docs/theory/burn.md): at every instant its matrices are those of
 :func:`spinaxis.linear.matrices` for the body, the loads plus the thrust,
 the jet damping (``drag``) and the spin at that instant
 (:func:`spinaxis.linear.frozen`).  :func:`burning_integrator` integrates
@@ -126,7 +126,8 @@ def burning_rhs(body5, burn, x, r, t, load, piece):
     plant frozen at ``t`` (:func:`spinaxis.linear.frozen`: the body, the
     loads plus the thrust's force and misalignment torque, the jet damping)
     with the spin ``r``; ``x' = A x + B u`` written out entry by entry
-    (MODEL.md's linear system with BURN.md's damping), so that the
+    (the linear system of docs/theory/linear.md with the jet damping of
+    docs/theory/burn.md), so that the
     arguments may be CasADi expressions.
 
     Parameters
@@ -152,7 +153,7 @@ def burning_rhs(body5, burn, x, r, t, load, piece):
     dx : casadi expression, 10 rows
         ``x'`` in the units of ``x`` per s.
     dr : casadi expression
-        ``r'``, rad/s^2: ``(M3 - (D3' + mdot re2) r) / D3`` (BURN.md).
+        ``r'``, rad/s^2: ``(M3 - (D3' + mdot re2) r) / D3`` (docs/theory/burn.md).
     """
     lam = body5[3]
     if burn is None:

@@ -112,7 +112,7 @@ COMMAND = Command(
 def demo_step(out_dir: Path, scenario) -> dict:
     """Demo: the scenario closed loop with MPC, beside the open-loop profile.
 
-    ``spinaxis demo`` gives the burning default (BURN.md): the MPC then
+    ``spinaxis demo`` gives the burning default (docs/theory/burn.md): the MPC then
     predicts with the burn and the profile is designed on it.
 
     Parameters

@@ -6,8 +6,8 @@ The MPC predicts over segments of one control period ``h`` on the grid
 Segment maps
     Over ``[t_j, t_{j+1}]`` the model's closed form is exactly affine in the
     regulated state ``z = (p, q, psi, phi, v1, v2)`` and in the transverse
-    torque ``m = (M1, M2)`` held over the segment (BURN.md, "What the closed
-    forms must become"; MODEL.md without a burn):
+    torque ``m = (M1, M2)`` held over the segment (docs/theory/burn.md, "The
+    adiabatic closed form"; docs/theory/seed-model.md without a burn):
 
     .. math::
 
@@ -52,7 +52,7 @@ Condensed horizon (:meth:`ModelGrid.horizon`)
 
 Force velocity (:meth:`ModelGrid.force_velocity`)
     ``w_f(t) = int_0^t e^{i theta} (f_1 + i f_2 + F (a_x + i a_y)) / m dtau``
-    (seed eq. (13) with ``Gamma = 0``; BURN.md's thrust): Gauss-Legendre on
+    (seed eq. (13) with ``Gamma = 0``; the thrust of docs/theory/burn.md): Gauss-Legendre on
     each segment, with ``theta`` the model's spin angle
     (:class:`spinaxis.estimators.spin.SpinHistory`, the spin the estimator
     holds as known); zero force after the run and the burn.

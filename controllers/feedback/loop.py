@@ -8,7 +8,7 @@ actuate, propagate the truth plant):
   (:func:`spinaxis.truth.propagate_schedule`, DOP853, rtol 1e-10) with the
   ``[truth]`` inertia, disturbance torque and motor
   (:func:`~spinaxis.controllers.feedback.plant.truth_plant`; with
-  ``[propulsion]`` the burning equations of BURN.md, ``burn=`` the plant's
+  ``[propulsion]`` the burning equations of docs/theory/burn.md, ``burn=`` the plant's
   motor), stepped over each control period with the piecewise-constant
   applied torque added to the disturbance (:func:`spinaxis.model.overlay`);
   each period starts from the exact final state of the previous one

@@ -2,7 +2,7 @@ r"""Nutation and drift LQR designed with python-control on the linear model.
 
 Design model
     The (p, q, psi, phi, Re u, Im u) block of :func:`spinaxis.linear.matrices`
-    (MODEL.md, "The same model as a linear time-invariant system"), inputs
+    (docs/theory/linear.md, eq. (eq-linear-model)), inputs
     ``M1, M2``, with ``u`` replaced by the drift error ``delta u`` of
     :mod:`spinaxis.controllers.feedback.regulation` (same ``A``; the force input
     drops out).  The block is closed: ``rho``, ``v3`` and ``x3`` do not feed

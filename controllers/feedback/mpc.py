@@ -10,14 +10,15 @@ At every control period the controller solves, from the current estimate,
 over ``N = horizon`` segments of one control period each, where ``U_j`` is
 the control torque ``(M1, M2)`` on segment ``j``, ``M_d`` the estimated
 disturbance torque, ``M_{k,j}`` the model's known torque on the segment (a
-burn's thrust misalignment, BURN.md; zero without a burn) and ``y_j`` the
-regulated quantities of :mod:`spinaxis.controllers.feedback.regulation`
-(coning rates, attitude, drift error) at the end of segment ``j``,
-predicted by the **closed form** (MODEL.md; with ``[propulsion]`` the
-burn's, BURN.md).  This is the torque-profile optimiser of
-:mod:`spinaxis.controllers.design.problem` on a moving horizon, with the
-terminal constraints replaced by a tracking cost so that it is always
-feasible.
+burn's thrust misalignment, docs/theory/burn.md; zero without a burn) and
+``y_j`` the regulated quantities of
+:mod:`spinaxis.controllers.feedback.regulation` (coning rates, attitude,
+drift error) at the end of segment ``j``, predicted by the **closed form**
+(docs/theory/seed-model.md; with ``[propulsion]`` the burn's,
+docs/theory/burn.md, "The adiabatic closed form").  This is the
+torque-profile optimiser of :mod:`spinaxis.controllers.design.problem` on a
+moving horizon, with the terminal constraints replaced by a tracking cost so
+that it is always feasible (docs/theory/mpc.md, "MPC").
 
 The time-varying predictor
     The model on the control grid (:class:`~spinaxis.controllers.feedback.horizon.ModelGrid`):

@@ -4,7 +4,8 @@
 over the model: the plant's body at ignition, its disturbance loads and its
 motor (the model's ``[propulsion]`` with the ``[truth]`` motor keys changed).
 The plant is then flown by :func:`spinaxis.truth.propagate_schedule` with
-``burn=`` its own :class:`~spinaxis.propulsion.Burn` (BURN.md's equations),
+``burn=`` its own :class:`~spinaxis.propulsion.Burn` (the equations of
+docs/theory/burn.md),
 while the estimator and the controllers keep the model's.
 
 Examples

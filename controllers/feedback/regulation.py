@@ -8,7 +8,7 @@ Both controllers drive the same six quantities to zero,
 
 with the torque at its equilibrium ``M = -M_d`` (the estimated disturbance
 cancelled).  ``delta u`` is the **drift error** in the frame turning with
-theta (MODEL.md, "The same model as a linear time-invariant system"):
+theta (docs/theory/linear.md; docs/theory/mpc.md, eq. (eq-drift-error)):
 
 .. math::
 
@@ -19,13 +19,14 @@ theta (MODEL.md, "The same model as a linear time-invariant system"):
 where ``w = v1 + i v2`` is the inertial transverse velocity, ``f = f1 + i f2``
 the body-fixed transverse force of the model's loads and ``T`` the duration.
 ``w_f`` is the velocity the force gives with the spin axis held on the
-inertial z axis (seed eq. (13) with ``Gamma = 0``).  With MODEL.md's
-``w' = (e^{i theta}/m)(f - i f3 Gamma)``, ``e_w' = -i f3 e^{i theta} Gamma / m``,
+inertial z axis (seed eq. (13) with ``Gamma = 0``).  With the seed model's
+``w' = (e^{i theta}/m)(f - i f3 Gamma)`` (docs/theory/seed-model.md,
+eq. (eq-transverse-acceleration)), ``e_w' = -i f3 e^{i theta} Gamma / m``,
 so ``delta u' = -i r0 delta u - i f3 Gamma / m``: the LTI ``u`` block without
 its force input, and ``e_w(T) = w(T) - w_0`` is exactly the terminal drift
 of :func:`spinaxis.trajectory.metrics_from_state`.
 
-With a burn (``[propulsion]``, BURN.md) the force adds the thrust along its
+With a burn (``[propulsion]``, docs/theory/burn.md) the force adds the thrust along its
 tilt, ``f = f1 + i f2 + F (ax + i ay)``, the mass and the spin change, and
 ``w_f(t) = int_0^t e^{i theta} f / m`` is taken on the model's spin history
 (:meth:`spinaxis.controllers.feedback.horizon.ModelGrid.force_velocity`).

@@ -29,7 +29,7 @@ An omitted ``[truth]`` key means the plant equals the model for that key.
 Every ``[propulsion]`` key (:data:`PROPULSION_KEYS`) may be given in
 ``[truth]`` too: the plant's motor is then the model's with those keys
 changed (a burn 3 % longer at the same impulse is ``thrust`` with its times
-times 1.03 and its thrust over 1.03; BURN.md).  Each is validated as in
+times 1.03 and its thrust over 1.03; docs/theory/burn.md).  Each is validated as in
 ``[propulsion]`` (a bad one names ``truth.<key>``), and the closed loop
 refuses a ``[truth]`` propulsion key in a scenario without ``[propulsion]``
 (:func:`spinaxis.controllers.feedback.plant.truth_plant`).

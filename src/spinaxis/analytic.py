@@ -1,21 +1,21 @@
 r"""Closed-form, small-angle motion of a charged, nearly axisymmetric gyrostat.
 
 This is the seed paper's solution (Elneklawy, eqs. (2)-(29)) as corrected and
-re-derived in ``shared/design/MODEL.md``, which is the specification; every
-symbol below is MODEL.md's.  One implementation serves numpy (vectorised over
-time and over arrays of parameters) and CasADi (symbolic loads, initial
-states and times), through :mod:`spinaxis.backend`.  ``docs/closed-form.md``
+re-derived in ``docs/theory/seed-model.md``; every symbol below is that
+page's.  One implementation serves numpy (vectorised over time and over
+arrays of parameters) and CasADi (symbolic loads, initial states and times),
+through :mod:`spinaxis.backend`.  ``docs/closed-form.md``
 holds the same derivation with rendered equations.
 
-From MODEL.md's Pi, Pihat form to the even basis P0, P1, P2
+From the paper's Pi, Pihat form to the even basis P0, P1, P2
 ------------------------------------------------------------
-**Step 1: the rates** (MODEL.md, "Closed forms").  With ``u1 = M1/D1`` and
-``u2 = M2/D2`` (rad/s^2)::
+**Step 1: the rates** (docs/theory/seed-model.md, eq. (eq-a1-a2)).  With
+``u1 = M1/D1`` and ``u2 = M2/D2`` (rad/s^2)::
 
     a1 = ((D3 - D2) r0 + lam) / D1,    a2 = ((D3 - D1) r0 + lam) / D2,    kappa = a1 a2
     p' = u1 - a1 q,                    q' = u2 + a2 p
 
-**Step 2: MODEL.md eq. (3).**  With ``s1 = sqrt(a1)``, ``s2 = sqrt(a2)``
+**Step 2: the paper's eq. (3).**  With ``s1 = sqrt(a1)``, ``s2 = sqrt(a2)``
 (principal roots) and ``Omega = s1 s2``, the phasor ``Pi = s2 p + i s1 q``
 obeys ``Pi' = i Omega Pi + A`` with ``A = s2 u1 + i s1 u2``, and
 ``Pihat = s2 p - i s1 q`` obeys ``Pihat' = -i Omega Pihat + Ahat``.  So::
@@ -49,21 +49,22 @@ so that, with ``P0, P1, P2`` the value and the first two derivatives of
     P1 = (u1 - a1 q0) + i (u2 + a2 p0)
     P2 = (-a1 u2 - kappa p0) + i (a2 u1 - kappa q0)
 
-This is algebraically identical to MODEL.md's ``c+ Pi + c- Pihat``, but it
+This is algebraically identical to the paper's ``c+ Pi + c- Pihat``, but it
 holds no ``1/s1``, ``1/s2`` or ``1/Omega``, so it is regular at
 ``kappa = 0``, and it cannot fall into the ``sqrt(a1 a2)`` sign trap: any
 square root of ``kappa`` gives the same value.
 
 **Step 5: divided differences.**  ``e[z_1, ..., z_n]`` is the divided
 difference of ``z -> e^{z t}`` over the nodes (:mod:`spinaxis.divdiff`);
-MODEL.md's ``phi_k(w, t)`` is ``e[i w, 0^k]`` (``0^k``: the node 0, k
-times).  Then ``1 = e[0]``, ``S = e[i Omega, -i Omega]`` and
-``U = e[i Omega, -i Omega, 0]``, and two rules build every later variable:
+the seed model's ``phi_k(w, t)`` (docs/theory/seed-model.md, eq. (eq-phi-k))
+is ``e[i w, 0^k]`` (``0^k``: the node 0, k times).  Then ``1 = e[0]``,
+``S = e[i Omega, -i Omega]`` and ``U = e[i Omega, -i Omega, 0]``, and two
+rules build every later variable:
 
 (a) ``integral_0^t`` appends a node 0 (a convolution with ``e^{0 t}``);
 (b) multiplying by ``e^{c t}`` shifts every node by ``c``.
 
-**Step 6: despun attitude** (MODEL.md eqs. (6)-(11)).  ``Gamma = psi + i phi``
+**Step 6: despun attitude** (the paper's eqs. (6)-(11)).  ``Gamma = psi + i phi``
 obeys ``Gamma' = (p + i q) - i r0 Gamma``, so ``Lambda = e^{i r0 t} Gamma``
 obeys ``Lambda' = e^{i r0 t} (p + i q)``; by (b) then (a)::
 
@@ -71,12 +72,12 @@ obeys ``Lambda' = e^{i r0 t} (p + i q)``; by (b) then (a)::
                     + P2 e[i (r0 + Omega), i (r0 - Omega), i r0, 0]
     Gamma  = e^{-i r0 t} Lambda,    theta = theta0 + r0 t
 
-This is MODEL.md's ``Lambda = Gamma0 + c+ I1 + c- I2`` rearranged: ``I1``'s
+This is the seed model's ``Lambda = Gamma0 + c+ I1 + c- I2`` rearranged: ``I1``'s
 ``phi_1(r0 + Omega, t)`` is node ``"P"``, ``I2``'s ``phi_1(r0 - Omega, t)``
 is node ``"M"``, and their ``A/(i Omega) phi_1(r0, t)`` terms are node
 ``"R"``.
 
-**Step 7: transverse velocity and displacement** (MODEL.md eqs. (12), (13),
+**Step 7: transverse velocity and displacement** (the paper's eqs. (12), (13),
 (22), with the corrected second row of (12); ``f = f1 + i f2``,
 ``w = v1 + i v2``, ``xi = x1 + i x2``)::
 
@@ -86,21 +87,22 @@ is node ``"M"``, and their ``A/(i Omega) phi_1(r0, t)`` terms are node
 
 where each integral of ``Lambda`` appends a 0 to every term of step 6.
 
-**Step 8: axial velocity and displacement** (MODEL.md eqs. (17)-(29))::
+**Step 8: axial velocity and displacement** (the paper's eqs. (17)-(29))::
 
     v3 = v30 + f3 t / m - Im(conj(f) integral Gamma) / m
     x3 = x30 + v30 t + f3 t^2 / (2 m) - Im(conj(f) double integral Gamma) / m
 
 With ``Gamma = e^{-i r0 t} Lambda``, rule (b) shifts every node of step 6 by
 ``-i r0`` (``i (r0 +- Omega) -> +-i Omega``, ``i r0 -> 0``, ``0 -> -i r0``)
-and rule (a) appends the zeros.  MODEL.md's
-``(phi_1(w - r0, t) - phi_1(-r0, t)) / (i w)`` is one such term,
+and rule (a) appends the zeros.  The seed model's
+``(phi_1(w - r0, t) - phi_1(-r0, t)) / (i w)`` (docs/theory/seed-model.md,
+eq. (eq-axial-divided-difference)) is one such term,
 ``e[i (w - r0), -i r0, 0]``.
 
 The nodes
 ---------
 Every divided difference draws its nodes from seven values, the keys of
-:func:`_basis` (MODEL.md's frequencies ``w_j``; the node is ``z = i w``):
+:func:`_basis` (the seed model's frequencies ``w_j``; the node is ``z = i w``):
 
 ======  ==============  ===========  =============================================
 key     node z = i w    w, rad/s     where it appears
@@ -126,9 +128,10 @@ key     node z = i w    w, rad/s     where it appears
 
 Singular cases are coalescing nodes
 -----------------------------------
-MODEL.md's "Cases a real implementation must survive" are exactly the cases
-where two of these nodes meet; the divided differences stay entire functions
-of their nodes and :mod:`spinaxis.divdiff` evaluates them stably there:
+The cases of docs/theory/seed-model.md, "The cases a real implementation must
+survive", are exactly the cases where two of these nodes meet; the divided
+differences stay entire functions of their nodes and :mod:`spinaxis.divdiff`
+evaluates them stably there:
 
 * **resonance** ``Omega = r0`` (a thin disc, ``D3 = 2 D1``, ``lam = 0``):
   ``M`` meets ``0`` and ``-`` meets ``-R`` (for ``Omega = -r0``: ``P``
@@ -172,7 +175,7 @@ __all__ = [
 
 
 def _coefficients(body, r0):
-    """a1, a2 (1/s) and kappa = a1 a2 (1/s^2), MODEL.md "Closed forms"."""
+    """a1, a2 (1/s) and kappa = a1 a2 (1/s^2), docs/theory/seed-model.md, eq. (eq-a1-a2)."""
     D1, D2, D3, lam, _ = body
     a1 = ((D3 - D2) * r0 + lam) / D1
     a2 = ((D3 - D1) * r0 + lam) / D2
@@ -180,7 +183,7 @@ def _coefficients(body, r0):
 
 
 def nutation_frequency(body, r0):
-    r"""Body-frame nutation frequency ``Omega``, rad/s (MODEL.md).
+    r"""Body-frame nutation frequency ``Omega``, rad/s (docs/theory/seed-model.md, "The sign trap").
 
     Parameters
     ----------
@@ -195,12 +198,14 @@ def nutation_frequency(body, r0):
     -------
     complex ndarray
         ``Omega = s1 s2`` with ``s_k = sqrt(a_k)`` principal roots (not
-        ``sqrt(a1 a2)``, MODEL.md's sign trap).  Imaginary when the spin is
-        unstable (``a1 a2 < 0``).
+        ``sqrt(a1 a2)``: the sign trap, docs/theory/seed-model.md,
+        eq. (eq-nutation-frequency)).  Imaginary when the spin is unstable
+        (``a1 a2 < 0``).
 
     Examples
     --------
-    The reference case of MODEL.md (``D1 = D2``: ``Omega = a1``):
+    The reference case of docs/theory/seed-model.md, "Accuracy to expect
+    against the truth model" (``D1 = D2``: ``Omega = a1``):
 
     >>> complex(nutation_frequency((10.0, 10.0, 16.0, 1.5, 100.0), 2.0))
     (1.35+0j)
@@ -255,8 +260,8 @@ class _Modes(NamedTuple):
     Every entry is a float, a complex ndarray or a :class:`~spinaxis.backend.Cplx`.
     """
 
-    a1: Any  #: MODEL.md's a1 = ((D3 - D2) r0 + lam) / D1, 1/s
-    a2: Any  #: MODEL.md's a2 = ((D3 - D1) r0 + lam) / D2, 1/s
+    a1: Any  #: the seed model's a1 = ((D3 - D2) r0 + lam) / D1, 1/s
+    a2: Any  #: the seed model's a2 = ((D3 - D1) r0 + lam) / D2, 1/s
     kappa: Any  #: a1 a2 = Omega^2, 1/s^2
     u1: Any  #: M1 / D1, rad/s^2
     u2: Any  #: M2 / D2, rad/s^2
@@ -354,8 +359,9 @@ def propagate(state0, body, load, t, *, second_order=False, t_max=None, position
         Time since the start of the segment, s (>= 0).
     second_order : bool, optional
         Add the cosine loss of the axial velocity and displacement,
-        ``-(f3/2m) * integral |Gamma|^2`` (MODEL.md, "Accuracy to expect"),
-        which goes beyond the paper.  numpy only.
+        ``-(f3/2m) * integral |Gamma|^2``, which goes beyond the paper
+        (docs/theory/seed-model.md, "Beyond the paper: the cosine loss").
+        numpy only.
     t_max : float, optional
         Upper bound of ``t`` when ``t`` is a CasADi symbol.
     positions : bool, optional
@@ -379,13 +385,14 @@ def propagate(state0, body, load, t, *, second_order=False, t_max=None, position
 
     Notes
     -----
-    Angular velocity: eq. (3) in MODEL.md's form (even basis, steps 1-5 of
-    the module notes).  Euler angles: eqs. (6)-(11) (step 6).  Transverse
-    velocity and displacement: eqs. (12), (13), (22) with the corrected
-    second row of (12) (step 7); axial velocity and displacement: eqs.
-    (17)-(29) with MODEL.md's typo fixes (step 8).  Exact for the linearised
-    model of MODEL.md, so it matches :func:`spinaxis.linear.propagate` to
-    round-off.
+    Angular velocity: eq. (3) in the even basis (docs/theory/seed-model.md,
+    eq. (eq-even-basis); steps 1-5 of the module notes).  Euler angles:
+    eqs. (6)-(11) (step 6).  Transverse velocity and displacement: eqs. (12),
+    (13), (22) with the corrected second row of (12) (step 7); axial velocity
+    and displacement: eqs. (17)-(29) with the typo fixes of
+    docs/theory/seed-model.md (step 8).  Exact for the linearised model
+    (docs/theory/linear.md, eq. (eq-linear-model)), so it matches
+    :func:`spinaxis.linear.propagate` to round-off.
 
     Examples
     --------
@@ -447,21 +454,21 @@ def _propagate(state, body, load, t, second_order, t_max, positions, cache):
         if key is not None:
             cache[key] = B
 
-    # MODEL.md eq. (3), recombined (step 4): p + i q = c+ Pi + c- Pihat = P0 + P1 S + P2 U,
+    # Seed eq. (3), recombined (step 4): p + i q = c+ Pi + c- Pihat = P0 + P1 S + P2 U,
     # S = sin(Omega t)/Omega = e[+, -], U = (1 - cos(Omega t))/Omega^2 = e[+, -, 0].
     rates = B.combo([(c.P0, [("0", 1)]), (c.P1, [("+", 1), ("-", 1)]), (c.P2, [("+", 1), ("-", 1), ("0", 1)])])
     p = bk.real(rates)
     q = bk.imag(rates)
     r = bk.constant_like(r0, t)  # eq. (2): r = r0 when M3 = 0 and D1 = D2
 
-    # MODEL.md eqs. (6)-(11) (step 6): Gamma = psi + i phi = e^{-i r0 t} Lambda,
+    # Seed eqs. (6)-(11) (step 6): Gamma = psi + i phi = e^{-i r0 t} Lambda,
     # Lambda = Gamma0 + c+ I1 + c- I2 = Gamma0 + P0 e[R, 0] + P1 e[P, M, 0] + P2 e[P, M, R, 0].
     Gamma = B.phasor("-R") * B.combo(_despun_terms(c, 1.0, 0))
     psi = bk.real(Gamma)
     phi = bk.imag(Gamma)
     theta = th0 + r0 * t  # theta = theta0 + r0 t
 
-    # MODEL.md eqs. (12), (13), (22) (step 7): w = v1 + i v2, xi = x1 + i x2,
+    # Seed eqs. (12), (13), (22) (step 7): w = v1 + i v2, xi = x1 + i x2,
     # w' = (e^{i theta0}/m) (f e^{i r0 t} - i f3 Lambda), f = f1 + i f2.
     f = bk.cplx(f1, f2)
     rot0 = bk.cexp(bk.cplx(0.0 * th0, th0)) * (1.0 / m)  # e^{i theta0} / m
@@ -477,7 +484,7 @@ def _propagate(state, body, load, t, second_order, t_max, positions, cache):
         # xi = xi0 + w0 t + (e^{i theta0}/m) (f e[R, 0, 0] - i f3 double integral Lambda)
         xi = xi0 + w0 * t + B.combo([(rot0 * f, [("R", 1), ("0", 2)])] + _despun_terms(c, force_w, 2))
 
-    # MODEL.md eqs. (17)-(29) (step 8): v3' = (f3 - Im(conj(f) Gamma)) / m, x3' = v3.
+    # Seed eqs. (17)-(29) (step 8): v3' = (f3 - Im(conj(f) Gamma)) / m, x3' = v3.
     fbar_m = bk.conj(f) * (1.0 / m)  # conj(f) / m
     # v3 = v30 + f3 t/m - Im(conj(f) integral Gamma)/m
     v3 = v30 + f3 * t / m - bk.imag(B.combo(_inertial_terms(c, fbar_m, 1)))
@@ -486,7 +493,7 @@ def _propagate(state, body, load, t, second_order, t_max, positions, cache):
         x3 = x30 + v30 * t + f3 * t * t / (2.0 * m) - bk.imag(B.combo(_inertial_terms(c, fbar_m, 2)))
 
     if second_order:
-        # MODEL.md "Accuracy to expect", the missing cosine loss:
+        # The cosine loss (docs/theory/seed-model.md, "Beyond the paper: the cosine loss"):
         # v3 -= (f3/2m) J1, x3 -= (f3/2m) J2 (see cosine_loss).
         if bk.any_casadi(*state, *load, t):
             raise ModelError("second_order=True is available with numpy inputs only")
@@ -568,20 +575,20 @@ _GL_PHASE = 1.0
 
 
 def cosine_loss(state, body, load, t):
-    r"""The two integrals of ``|Gamma|^2`` behind MODEL.md's missing cosine loss.
+    r"""The two integrals of ``|Gamma|^2`` behind the cosine loss the paper leaves out.
 
     The axial thrust is ``f3 cos(psi) cos(phi) = f3 (1 - |Gamma|^2 / 2)`` to
     second order in the angles, and the paper's first-order solution keeps
-    only ``f3``.  MODEL.md ("Accuracy to expect") names the missing term:
-    ``v3`` carries ``-(f3 / 2m) J1(t)`` and ``x3`` carries
-    ``-(f3 / 2m) J2(t)``, with
+    only ``f3``.  docs/theory/seed-model.md ("Beyond the paper: the cosine
+    loss") names the missing term: ``v3`` carries ``-(f3 / 2m) J1(t)`` and
+    ``x3`` carries ``-(f3 / 2m) J2(t)``, with
 
     .. math::
 
         J_1(t) = \int_0^t |\Lambda(\tau)|^2 d\tau, \qquad
         J_2(t) = \int_0^t J_1(\tau) d\tau = \int_0^t (t - \tau) |\Lambda(\tau)|^2 d\tau,
 
-    since ``|Gamma| = |Lambda|``.  (These are not MODEL.md's attitude
+    since ``|Gamma| = |Lambda|``.  (These are not the seed model's attitude
     integrals ``I1``, ``I2`` of ``Lambda = Gamma0 + c+ I1 + c- I2``.)
     ``|Lambda|^2`` is a sum of exponentials in the closed form; it is
     integrated here by composite Gauss-Legendre quadrature of the
@@ -698,7 +705,7 @@ def propagate_schedule(
     """Closed-form trajectory under piecewise-constant loads.
 
     Segments are chained exactly: the state at the end of each segment is the
-    initial state of the next (MODEL.md, "Where the model is used").
+    initial state of the next (docs/theory/optimiser.md, "The predictor").
 
     Parameters
     ----------
@@ -715,10 +722,10 @@ def propagate_schedule(
     warn : bool, optional
         Emit :class:`spinaxis.errors.UnstableSpinWarning` for an unstable spin.
     burn : spinaxis.propulsion.Burn, optional
-        A solid motor burning on the body (BURN.md); ``body`` is then the
-        body at ignition.  With a burn, or an axial torque ``M3 != 0`` that
+        A solid motor burning on the body (docs/theory/burn.md); ``body`` is
+        then the body at ignition.  With a burn, or an axial torque ``M3 != 0`` that
         changes the spin, the motion is solved by the adiabatic closed form
-        of :mod:`spinaxis.burn`; otherwise by MODEL.md's (this module).
+        of :mod:`spinaxis.burn`; otherwise by the seed's (this module).
     subdivide : int, optional
         Intervals per thrust-table segment of the burn predictor (one is
         enough: the error is then the small-angle one; see

@@ -1,6 +1,7 @@
 r"""Divided differences of the exponential, stable at coalescing nodes.
 
-Every term of the closed-form solution (MODEL.md, "Closed forms") is a
+Every term of the closed-form solution (docs/theory/seed-model.md, "The
+small-angle closed forms") is a
 k-fold integral of exponentials.  A convolution of exponentials is a divided
 difference of :math:`z \mapsto e^{z t}`:
 
@@ -8,9 +9,11 @@ difference of :math:`z \mapsto e^{z t}`:
 
     (e^{z_1 t} * e^{z_2 t} * \dots * e^{z_n t})(t) = e^{(\cdot) t}[z_1, \dots, z_n],
 
-so MODEL.md's ``phi_k(w, t)`` is ``DD[i w, 0, ..., 0]`` (k zeros) and its
-divided difference ``(phi_1(w - r0, t) - phi_1(-r0, t)) / (i w)`` is
-``DD[i w - i r0, -i r0, 0]``.  The singular cases of MODEL.md (resonance
+so the seed model's ``phi_k(w, t)`` (docs/theory/seed-model.md,
+eq. (eq-phi-k)) is ``DD[i w, 0, ..., 0]`` (k zeros) and its divided
+difference ``(phi_1(w - r0, t) - phi_1(-r0, t)) / (i w)``
+(eq. (eq-axial-divided-difference)) is ``DD[i w - i r0, -i r0, 0]``.  The
+singular cases of the seed model (resonance
 Omega = r0, no spin, Omega -> 0) are exactly the cases where two nodes
 coalesce; the divided difference itself stays an entire function of the nodes.
 
@@ -93,12 +96,12 @@ def dd_exp(nodes, t, *, t_max=None):
     Notes
     -----
     For ``n`` nodes the result behaves like ``t^(n-1) / (n-1)!`` as all nodes
-    tend to zero; e.g. ``dd_exp([(i w, 1), (0, k)], t)`` is MODEL.md's
-    ``phi_k(w, t)``.
+    tend to zero; e.g. ``dd_exp([(i w, 1), (0, k)], t)`` is the seed model's
+    ``phi_k(w, t)`` (docs/theory/seed-model.md, eq. (eq-phi-k)).
 
     Examples
     --------
-    Three coalesced zero nodes give ``t^2 / 2`` (MODEL.md's ``phi_2(0, t)``):
+    Three coalesced zero nodes give ``t^2 / 2`` (the seed model's ``phi_2(0, t)``):
 
     >>> complex(dd_exp([(0.0, 3)], 2.0))
     (2+0j)
@@ -379,7 +382,7 @@ class ExpBasis:
 
     Examples
     --------
-    ``phi_1(w, t) = (e^{i w t} - 1) / (i w)`` (MODEL.md) is ``e[i w, 0]``:
+    ``phi_1(w, t) = (e^{i w t} - 1) / (i w)`` (docs/theory/seed-model.md, eq. (eq-phi-k)) is ``e[i w, 0]``:
 
     >>> import numpy as np
     >>> basis = ExpBasis({"0": 0.0, "W": 2j}, np.array([0.0, 0.5]))

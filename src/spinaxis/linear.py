@@ -1,6 +1,6 @@
 """Linearised model as a linear time-invariant (LTI) state-space system.
 
-MODEL.md, "The same model as a linear time-invariant system".  In a frame
+docs/theory/linear.md, eq. (eq-linear-model).  In a frame
 that turns with ``theta(t) = theta0 + r0 t`` write the inertial transverse
 velocity and position as ``w = v1 + i v2 = e^{i theta} u`` and
 ``xi = x1 + i x2 = e^{i theta} rho``.  With ``Gamma = psi + i phi``,
@@ -99,7 +99,7 @@ def nutation_coefficients(body, r0):
     a1, a2 : float
         ``a1 = ((D3 - D2) r0 + lam) / D1`` and ``a2 = ((D3 - D1) r0 + lam) / D2``
         (rad/s), so that ``p' = M1/D1 - a1 q`` and ``q' = M2/D2 + a2 p``
-        (seed eq. (1) with ``r = r0``; MODEL.md, "Closed forms").  The body
+        (seed eq. (1) with ``r = r0``; docs/theory/seed-model.md, eq. (eq-a1-a2)).  The body
         nutation frequency is ``Omega = sqrt(a1) sqrt(a2)``; the spin is
         unstable when ``a1 a2 < 0``.
     """
@@ -140,7 +140,7 @@ def _build(body, r0, load, drag=None):
     a1, a2 = nutation_coefficients(body, r0)
     ip, iq, ipsi, iphi, iur, iui, irr, iri, iv3, ix3 = range(_N_STATES)
     a = np.zeros((_N_STATES, _N_STATES))
-    # p' = -a1 q - s1 p, q' = a2 p - s2 q, s_i = (D_i' + mdot le^2) / D_i (BURN.md)
+    # p' = -a1 q - s1 p, q' = a2 p - s2 q, s_i = (D_i' + mdot le^2) / D_i (docs/theory/burn.md)
     drag = _as_drag(drag)
     a[ip, iq] = -a1
     a[iq, ip] = a2
@@ -189,8 +189,8 @@ def matrices(body, r0, load, drag=None):
         enters ``A``; ``M3`` must be 0.
     drag : sequence of 3 floats, optional
         ``D1' + mdot le^2, D2' + mdot le^2, D3' + mdot re2`` (kg m^2/s) of a
-        burning body at the instant the model is frozen (BURN.md); ``body``
-        and ``load`` are then the values at that instant
+        burning body at the instant the model is frozen (docs/theory/burn.md);
+        ``body`` and ``load`` are then the values at that instant
         (:meth:`spinaxis.propulsion.Burn.state`).  Default: no burn.
 
     Returns
@@ -207,7 +207,7 @@ def matrices(body, r0, load, drag=None):
 
     Notes
     -----
-    MODEL.md, "The same model as a linear time-invariant system".  The
+    docs/theory/linear.md, eq. (eq-linear-model).  The
     eigenvalues of ``A`` are ``+-i Omega`` (``Omega^2 = a1 a2``, see
     :func:`nutation_coefficients`), ``+-i r0`` three times (attitude,
     velocity and position in the turning frame) and ``0`` twice (axial
@@ -238,8 +238,8 @@ def state_space(body, r0, load, drag=None):
         fixes ``A`` (see :func:`matrices`).
     drag : sequence of 3 floats, optional
         ``D1' + mdot le^2, D2' + mdot le^2, D3' + mdot re2`` (kg m^2/s) of a
-        burning body at the instant the model is frozen (BURN.md); ``body``
-        and ``load`` are then the values at that instant
+        burning body at the instant the model is frozen (docs/theory/burn.md);
+        ``body`` and ``load`` are then the values at that instant
         (:meth:`spinaxis.propulsion.Burn.state`).  Default: no burn.
 
     Returns
@@ -292,8 +292,8 @@ def discretise(body, r0, load, dt, drag=None):
         Step (s), > 0.
     drag : sequence of 3 floats, optional
         ``D1' + mdot le^2, D2' + mdot le^2, D3' + mdot re2`` (kg m^2/s) of a
-        burning body at the instant the model is frozen (BURN.md); ``body``
-        and ``load`` are then the values at that instant
+        burning body at the instant the model is frozen (docs/theory/burn.md);
+        ``body`` and ``load`` are then the values at that instant
         (:meth:`spinaxis.propulsion.Burn.state`).  Default: no burn.
 
     Returns
@@ -312,8 +312,8 @@ def discretise(body, r0, load, dt, drag=None):
     Notes
     -----
     Both blocks come from one exponential (Van Loan, 1978):
-    ``expm([[A, B], [0, 0]] dt) = [[F, G], [0, I]]`` (MODEL.md, "Kalman
-    filter").
+    ``expm([[A, B], [0, 0]] dt) = [[F, G], [0, I]]`` (docs/theory/linear.md,
+    eq. (eq-van-loan)).
 
     References
     ----------
@@ -434,7 +434,7 @@ def propagate(state0, body, load, t):
     Notes
     -----
     ``x(t) = [I 0] expm([[A, B], [0, 0]] t) [x0; u]`` for each ``t``
-    (MODEL.md: the augmented exponential), with ``A, B`` of
+    (the augmented exponential, docs/theory/linear.md, eq. (eq-van-loan)), with ``A, B`` of
     :func:`matrices`; exact for the linearised model, whatever ``t``.
 
     Examples
@@ -498,8 +498,9 @@ def _frozen_schedule(y, body, segments, times, burn, subdivide):
     Each interval holds the plant at its midpoint and the spin at its mean,
     ``(theta(b) - theta(a)) / (b - a)`` from the spin equation of a burn
     (:func:`spinaxis.burn.spin`); the exact spin carries over to the next
-    interval.  This is the frozen-coefficient scheme of BURN.md: accurate to a
-    few per cent with about one interval per spin period."""
+    interval.  This is the frozen-coefficient scheme of docs/theory/burn.md,
+    "Why freezing the coefficients fails": accurate to a few per cent with
+    about one interval per spin period."""
     from . import burn as adiabatic
 
     out = np.empty((times.size, 12))
@@ -545,7 +546,7 @@ def propagate_schedule(state0, body, schedule, t, *, burn=None, subdivide=FROZEN
     t : array_like, shape (N,)
         Output times (s, absolute), sorted, inside the schedule.
     burn : spinaxis.propulsion.Burn, optional
-        A solid motor burning on the body (BURN.md): the model is then
+        A solid motor burning on the body (docs/theory/burn.md): the model is then
         time-varying, and is frozen on ``subdivide`` intervals per
         thrust-table segment (and frozen per load segment when ``M3 != 0``).
     subdivide : int, optional

@@ -163,7 +163,7 @@ class Charge:
 
     The charge enters the closed forms only through the axial coupling
     ``e H l^2 cos(sigma)``, which is subtracted from the rotor momentum
-    (MODEL.md, "Symbols").
+    (docs/theory/seed-model.md, "Symbols").
 
     Parameters
     ----------

@@ -1,11 +1,11 @@
 r"""The solid motor: thrust curve, mass flow, changing mass and inertia, jet damping.
 
-This is the burn physics of ``shared/design/BURN.md`` (the specification),
-as plain array functions that every model shares: the truth model
+This is the burn physics of ``docs/theory/burn.md``, as plain array
+functions that every model shares: the truth model
 (:mod:`spinaxis.truth`), the closed-form burn predictor
 (:mod:`spinaxis.burn`), the linear model and the tools above them.
 
-Symbols (BURN.md, "Symbols"):
+Symbols (docs/theory/burn.md, "Symbols"):
 
 =====================================  =============================================
 ``F(t)``                               thrust, N: piecewise linear, 0 after the table
@@ -179,7 +179,7 @@ class Propulsion:
         return propellant_mass(self.thrust, self.isp)
 
     def with_burn_time(self, e: float) -> Propulsion:
-        """The same motor with its burn time stretched by ``1 + e`` (BURN.md).
+        """The same motor with its burn time stretched by ``1 + e`` (docs/theory/burn.md).
 
         Parameters
         ----------
@@ -251,7 +251,7 @@ def _take(table, index):
 
 
 class BurnState(NamedTuple):
-    """The burn at some instants (floats or arrays, BURN.md "Symbols").
+    """The burn at some instants (floats or arrays, docs/theory/burn.md, "Symbols").
 
     Attributes
     ----------
@@ -594,8 +594,9 @@ def constant_mass(scenario, t: float = 0.0):
 
     What a design that ignores the burn assumes: the body keeps its ignition
     mass and inertias, and the motor's force and misalignment torque at
-    ``t`` (BURN.md, "Thrust and its misalignment") act as constant loads,
-    added to ``[loads]``, for the whole run.
+    ``t`` (docs/theory/burn.md, "The equations of motion of a burning body":
+    thrust and its misalignment) act as constant loads, added to
+    ``[loads]``, for the whole run.
 
     Parameters
     ----------

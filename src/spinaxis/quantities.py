@@ -6,7 +6,7 @@ This is the one place that defines them (``docs/architecture.md``):
   x2, x3`` (rad/s, rad, m/s, m; velocity and position inertial), returned
   by every kernel as a :class:`States` tuple;
 * the **body**: ``D1, D2, D3, lam, mass`` (kg m^2, N m s, kg), with
-  ``lam = lambda3 - e H l^2 cos(sigma)`` (MODEL.md, "Symbols");
+  ``lam = lambda3 - e H l^2 cos(sigma)`` (docs/theory/seed-model.md, "Symbols");
 * the **load**: ``M1, M2, M3, f1, f2, f3`` (N m, N; body-fixed, constant
   on a segment);
 * the **terminal metrics** of :func:`spinaxis.trajectory.metrics_from_state`.

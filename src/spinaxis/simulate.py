@@ -96,7 +96,7 @@ def simulate(
     scenario : Scenario
         Validated scenario (see :func:`spinaxis.load_scenario`).
     model : {"analytic", "numeric", "linear"}, default "analytic"
-        ``"analytic"``: closed-form small-angle solution (MODEL.md; with a
+        ``"analytic"``: closed-form small-angle solution (docs/theory/seed-model.md; with a
         burn or an axial torque, the adiabatic closed form of
         :mod:`spinaxis.burn`).
         ``"numeric"``: nonlinear equations integrated with ``solve_ivp``.

@@ -18,7 +18,7 @@ name                meaning                                      unit
 =================== ============================================ =========
 
 The rotor momentum and the charge coupling enter the closed forms only
-through ``lam = lambda3 - e H l^2 cos(sigma)`` (MODEL.md, "Symbols"), so a
+through ``lam = lambda3 - e H l^2 cos(sigma)`` (docs/theory/seed-model.md, "Symbols"), so a
 coupling ``c`` has exactly the effect of a rotor momentum ``lambda3 - c``.
 """
 

@@ -1,7 +1,8 @@
 """Nonlinear truth model: the full governing equations integrated numerically.
 
 This module integrates the seed paper's governing equations without any
-small-angle approximation (MODEL.md, "Governing equations"):
+small-angle approximation (docs/theory/seed-model.md, "The governing equations:
+the truth model"):
 
 * Euler's equations of a gyrostat, seed eq. (1)::
 
@@ -95,7 +96,8 @@ def rotation_matrix(psi, phi, theta):
     Notes
     -----
     This is the exact rotation whose first-order expansion is seed eq. (12)
-    (with the second-row typo corrected, MODEL.md). Written out::
+    (with the second-row typo corrected: docs/theory/seed-model.md, "Transverse
+    velocity and displacement: equations (12), (13), (22)"). Written out::
 
         R = [[ct cf - st sp sf, -st cp, ct sf + st sp cf],
              [st cf + ct sp sf,  ct cp, st sf - ct sp cf],
@@ -229,7 +231,8 @@ def quaternion_to_angles(quat):
 def _rate_derivatives(p, q, r, body, load, drag):
     """Euler's equations of a gyrostat, seed eq. (1), solved for p', q', r'.
 
-    With a burn (BURN.md, "Equations of motion") ``d(D1 p)/dt + ... = M1 -
+    With a burn (docs/theory/burn.md, "The equations of motion of a burning
+    body") ``d(D1 p)/dt + ... = M1 -
     mdot le^2 p``, so ``D1 p' = M1 - ... - (D1' + mdot le^2) p``: ``drag``
     holds ``(D1' + mdot le^2, D2' + mdot le^2, D3' + mdot re2)``, zero for a
     body that does not burn."""
@@ -265,7 +268,7 @@ def rhs_euler(t, y, body, load, drag=NO_DRAG):
         Body-fixed torque ``M1, M2, M3`` (N m) and force ``f1, f2, f3`` (N).
     drag : sequence of 3 floats, optional
         ``D1' + mdot le^2, D2' + mdot le^2, D3' + mdot re2`` (kg m^2/s) of a
-        burning body at ``t`` (BURN.md); ``body`` and ``load`` are then the
+        burning body at ``t`` (docs/theory/burn.md); ``body`` and ``load`` are then the
         values at ``t``.  Zero (default) for a body that does not burn.
 
     Returns
@@ -275,8 +278,9 @@ def rhs_euler(t, y, body, load, drag=NO_DRAG):
 
     Notes
     -----
-    Seed eq. (1) for the rates (with BURN.md's jet damping and changing
-    inertia when ``drag`` is given), seed eq. (5) for the angles::
+    Seed eq. (1) for the rates (with the jet damping and changing
+    inertia of docs/theory/burn.md when ``drag`` is given), seed eq. (5) for
+    the angles::
 
         psi'   = p cos(phi) + r sin(phi)
         phi'   = q - (r cos(phi) - p sin(phi)) tan(psi)
@@ -333,7 +337,8 @@ def rhs_quaternion(t, y, body, load, drag=NO_DRAG):
     -----
     Seed eq. (1) for the rates; ``quat' = 0.5 quat (x) (0, omega)`` with
     ``omega = (p, q, r)`` in body axes, which is ``R' = R [omega]x`` for the
-    same body-to-inertial ``R`` as the 3-1-2 angles (MODEL.md); translation
+    same body-to-inertial ``R`` as the 3-1-2 angles (docs/theory/seed-model.md,
+    "Symbols"); translation
     ``v' = R f / m``, ``x' = v``.  There is no singularity.  The quaternion is
     normalised before it rotates the force, so a slow drift of its norm does
     not scale the acceleration.
@@ -639,7 +644,7 @@ def propagate_schedule(
         raises near their singularity; ``"quaternion"`` integrates a unit
         quaternion and converts to 3-1-2 angles for output.
     burn : spinaxis.propulsion.Burn, optional
-        A solid motor burning on the body (BURN.md): ``body`` is then the
+        A solid motor burning on the body (docs/theory/burn.md): ``body`` is then the
         body at ignition, the thrust's force and misalignment torque add to
         the schedule's loads, and mass, inertia and jet damping follow the
         burn.  The rows of the thrust table are integration boundaries.
@@ -665,9 +670,10 @@ def propagate_schedule(
     Notes
     -----
     Equations: seed eqs. (1), (5) and the exact rotation of (12); see
-    :func:`rhs_euler` and :func:`rhs_quaternion`, and MODEL.md, "Governing
-    equations".  Each segment is a separate ``solve_ivp`` call from
-    ``t_start`` to ``t_end``; its final state (the solver's last step, not an
+    :func:`rhs_euler` and :func:`rhs_quaternion`, and
+    docs/theory/seed-model.md, "The governing equations: the truth model".
+    Each segment is a separate ``solve_ivp`` call from ``t_start`` to
+    ``t_end``; its final state (the solver's last step, not an
     interpolant) starts the next one, so a load discontinuity never falls
     inside a step.  Output values come from the solver's dense output.  A
     time on a segment boundary is reported from the earlier segment (the

@@ -1,11 +1,11 @@
 """How far the small-angle closed forms may be from the nonlinear motion.
 
-The closed forms (MODEL.md; :mod:`spinaxis.burn` for a burn) linearise the
+The closed forms (docs/theory/seed-model.md; :mod:`spinaxis.burn` for a burn) linearise the
 kinematics of seed eq. (5), the rotation of the body force of seed eq. (12)
 and, for an asymmetric body, the ``(D2 - D1) p q`` term of Euler's equation
 for the spin (seed eq. (1)).  What they drop is second order in the attitude
 excursion ``|Gamma|`` and in the ratio of the transverse rate to the spin
-(MODEL.md, "Accuracy to expect").  This module evaluates those dropped terms
+(docs/theory/seed-model.md, "Accuracy to expect against the truth model").  This module evaluates those dropped terms
 along a closed-form trajectory and integrates their effect, to first order,
 through the linear dynamics that carry them:
 

@@ -6,7 +6,7 @@ and force biases of a constant-mass body or, with ``[propulsion]``, the
 motor's isp, burn time, nozzle distance, thrust offset and tilt, as set in
 ``[dispersions]``), propagates every case to ``t = duration`` with the
 closed form (the burn predictor of :mod:`spinaxis.burn` for a burning body,
-BURN.md), optionally with a torque profile added, and reports statistics of
+docs/theory/burn.md), optionally with a torque profile added, and reports statistics of
 the terminal metrics (coning, nutation, pointing, drift, vpe;
 :data:`spinaxis.quantities.METRIC_NAMES`).  The closed form broadcasts over
 parameter arrays, so a chunk of tens of thousands of cases is a few

@@ -1,4 +1,4 @@
-"""The dispersed motor of the cases (BURN.md) and the body at the end of a run.
+"""The dispersed motor of the cases (docs/theory/burn.md) and the body at the end of a run.
 
 A study of a scenario with ``[propulsion]`` disperses the motor with the
 keys of :mod:`spinaxis.montecarlo.settings` (isp, burn time, nozzle
@@ -78,7 +78,8 @@ def case_burn(plan: Plan, inertia0, deltas: dict[str, Any]) -> Burn | None:
         ``inertia0`` at ignition, the inertia deviation added at burnout too,
         ``isp (1 + e_isp)`` and the propellant ``impulse / (g0 isp)`` it burns,
         the table ``(t (1 + e), F / (1 + e))`` of a burn-time deviation ``e``
-        (BURN.md), ``le`` shifted at ignition and burnout, and the thrust
+        (docs/theory/burn.md, "The equations of motion of a burning body":
+        burn-time dispersion), ``le`` shifted at ignition and burnout, and the thrust
         offset and tilt deviations added.
 
     Examples

@@ -4,10 +4,10 @@ A chunk is drawn (:func:`spinaxis.montecarlo.sample_chunk`), propagated to
 ``t = duration`` and measured with
 :func:`spinaxis.trajectory.metrics_from_state` (:func:`run_chunk`).  A
 constant-mass body at constant spin takes one vectorised call of
-:func:`spinaxis.analytic.final_state` (MODEL.md, "Where the model is used":
-Monte Carlo).  A burning body (``[propulsion]``, BURN.md) or a spin changed
-by an axial torque takes the adiabatic burn predictor
-:func:`spinaxis.burn.final_state`, one call per
+:func:`spinaxis.analytic.final_state`: the closed form broadcasts over the
+parameters of the cases.  A burning body (``[propulsion]``,
+docs/theory/burn.md) or a spin changed by an axial torque takes the
+adiabatic burn predictor :func:`spinaxis.burn.final_state`, one call per
 :data:`~spinaxis.montecarlo.motor.SUB_CASES` cases with the settings
 :data:`~spinaxis.montecarlo.motor.PREDICTOR`, and its nutation is measured
 with the body as it is at the end (:func:`~spinaxis.montecarlo.motor.end_body`).
@@ -388,7 +388,7 @@ def run(
 ) -> MonteCarloResult:
     """Monte Carlo dispersion analysis of a scenario with the closed forms.
 
-    With ``[propulsion]`` every case burns (BURN.md): its motor is dispersed
+    With ``[propulsion]`` every case burns (docs/theory/burn.md): its motor is dispersed
     by the motor keys of ``[dispersions]``, it is propagated by the burn
     predictor and the spot-check runs the burning truth.  Without it the
     body has constant mass and the seed's closed form is used.

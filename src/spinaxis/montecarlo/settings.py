@@ -41,8 +41,8 @@ The torque and force deviations of one case are added to the loads of every
 segment (a constant bias).  Any component may be dispersed, ``M3`` too (the
 closed form follows the spin it changes).
 
-The motor (BURN.md)
--------------------
+The motor (docs/theory/burn.md)
+-------------------------------
 With ``[propulsion]`` the thrust, its misalignment and the changing mass are
 modelled, and they are dispersed by the motor's own keys:
 
@@ -117,7 +117,7 @@ MOTOR_KEYS: tuple[str, ...] = ("isp", "burn_time", "nozzle_distance", "thrust_of
 
 #: Value of an omitted bias or motor key: ``DEFAULTS[burning][key]``, with
 #: ``burning`` whether the scenario has ``[propulsion]``.  Motor: isp 0.3 %,
-#: burn time 1 % (BURN.md: "a percent or more"), nozzle plane 1 cm, thrust
+#: burn time 1 % (solid-motor burn times vary by a percent or more), nozzle plane 1 cm, thrust
 #: line 0.5 mm and 1 mrad, all 1-sigma.
 DEFAULTS: dict[bool, dict[str, Any]] = {
     False: {

@@ -3,11 +3,12 @@
 ``verify=K`` picks ``K`` cases with a stream of their own
 (:func:`verify_indices`), propagates each with
 :func:`spinaxis.truth.propagate_schedule` (:func:`truth_case`; the burning
-truth of BURN.md with ``[propulsion]``) and reports, per metric, the largest
-difference from the closed form together with the error it predicts: the
-small-angle error, second order in the attitude excursion (MODEL.md,
-"Accuracy to expect"), plus, where the burn predictor ran, its truncation
-at the study's settings (:data:`~spinaxis.montecarlo.motor.PREDICTOR_ACCURACY`).  The report is a
+truth of docs/theory/burn.md with ``[propulsion]``) and reports, per metric,
+the largest difference from the closed form together with the error it
+predicts: the small-angle error, second order in the attitude excursion
+(docs/theory/seed-model.md, "Accuracy to expect against the truth model"),
+plus, where the burn predictor ran, its truncation at the study's settings
+(:data:`~spinaxis.montecarlo.motor.PREDICTOR_ACCURACY`).  The report is a
 :class:`VerifyReport`, whose :meth:`~VerifyReport.to_dict` is the ``verify``
 block of ``stats.json``.
 """
@@ -116,8 +117,9 @@ class TruthCase:
         """Error of the small-angle closed form predicted for this case.
 
         The closed form drops terms of second order in the attitude excursion
-        ``eps`` (MODEL.md, "Accuracy to expect": the angles agree to second
-        order, and the axial velocity lacks the cosine loss).  With ``eps``
+        ``eps`` (docs/theory/seed-model.md, "Accuracy to expect against the
+        truth model": the angles agree to second order, and the axial
+        velocity lacks the cosine loss).  With ``eps``
         the larger of the angle and rate scales: angles and nutation
         ``eps^2`` rad; coning ``|r0| eps^2`` rad/s; drift ``|dv3| eps^2`` m/s
         (a second-order tilt of the thrust, integrated); vpe ``eps^2`` rad
@@ -146,7 +148,7 @@ class TruthCase:
 def truth_case(plan: Plan, index: int, rtol: float = 1e-10, atol: float = 1e-12) -> TruthCase:
     """Terminal metrics of one case on the nonlinear truth model.
 
-    With a motor the truth integrates the burn (BURN.md), and the nutation is
+    With a motor the truth integrates the burn (docs/theory/burn.md), and the nutation is
     measured with the inertias at ``t = duration``
     (:func:`~spinaxis.montecarlo.motor.end_body`), as in the study.
 

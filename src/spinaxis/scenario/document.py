@@ -72,7 +72,7 @@ exit_radius2 = 0.05                  # m^2, mean-square radius of the exit flow
 thrust_offset = [0.0, 0.0015]        # m, lateral offset (dx, dy) of the thrust line
 thrust_tilt = [0.0035, 0.0]          # rad, tilt (ax, ay) of the thrust direction
 """
-"""The embedded default scenario: a spin-stabilised solid-motor burn (BURN.md):
+"""The embedded default scenario: a spin-stabilised solid-motor burn (docs/theory/burn.md):
 12 kN for 57 s with a 3 s tail-off, 247 kg of propellant, the inertias
 falling to 850 and 1400 kg m^2, jet damping, and a thrust line 1.5 mm off
 the centre of mass and tilted 3.5 mrad."""
@@ -125,7 +125,7 @@ class Scenario:
     steps : int
         Number of samples of :meth:`time_grid`, including ``t = 0``; >= 2.
     propulsion : Propulsion or None, optional
-        A solid motor burning on the body (``[propulsion]``, BURN.md);
+        A solid motor burning on the body (``[propulsion]``, docs/theory/burn.md);
         ``body`` then holds the mass and inertias at ignition.  None (the
         default) is the seed's constant-mass body.
     raw : dict, optional

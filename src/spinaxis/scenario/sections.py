@@ -6,7 +6,7 @@ takes the default shown here (``spinaxis scenario --default``).  Inside
 ``[[loads.segments]]`` the torque and force default to zero.  The
 ``[propulsion]`` section is optional: without it the body does not burn
 (the seed's constant-mass model); with it, its thrust table, ``isp``,
-burnout inertias and nozzle distances are required (BURN.md).
+burnout inertias and nozzle distances are required (docs/theory/burn.md).
 """
 
 from __future__ import annotations
@@ -134,7 +134,7 @@ class TimeSection(Section):
 
 
 class PropulsionSection(Section):
-    """``[propulsion]``: a solid motor burning on the body (BURN.md).
+    """``[propulsion]``: a solid motor burning on the body (docs/theory/burn.md).
 
     ``body.mass`` and ``body.inertia`` are the values at ignition; the
     thrust's force and misalignment torque add to ``[loads]``.  After the
