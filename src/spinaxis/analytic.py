@@ -514,8 +514,10 @@ def _propagate(state, body, load, t, second_order, t_max, positions, cache):
 #: guard) and 6 at 0.03 rad/s, where the closed form is 40 times its motion off.
 SERIES_LIMIT = 1.0
 
-#: Elements per block when a large numpy evaluation is split (keeps the
-#: temporaries in cache; about 3x faster at 1e6 points than one block).
+#: Elements per block when a large numpy evaluation is split: the blocks'
+#: temporaries stay in the processor's cache, where one block of a large call
+#: would not (the gain is in docs/benchmarks.md, "The core: closed form
+#: against the truth model").
 _CHUNK = 1 << 15
 #: Threads over which the blocks are spread (numpy releases the GIL).
 _THREADS = max(1, min(4, os.cpu_count() or 1))

@@ -201,8 +201,9 @@ def _product(values, matrix):
 
     Complex values are multiplied as interleaved real pairs by ``kron(matrix,
     I2)`` (one real product, read back as complex without a copy): a complex
-    product of many short rows goes to a multithreaded complex BLAS kernel
-    that costs ten times more on a busy machine."""
+    product of many short rows goes to a multithreaded complex BLAS kernel,
+    which is much slower when the cores are shared (docs/benchmarks.md, "The
+    burn")."""
     kind = values.dtype.kind if isinstance(values, np.ndarray) else np.asarray(values).dtype.kind
     if kind != "c":
         return values @ matrix

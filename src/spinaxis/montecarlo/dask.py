@@ -255,9 +255,9 @@ def worker_environment() -> dict[str, Any]:
     Dask's default (``distributed.nanny.pre-spawn-environ``) without
     ``MALLOC_TRIM_THRESHOLD_``.  Setting that variable turns off glibc's
     adaptive mmap threshold, so every numpy temporary above 128 kB of a
-    closed-form chunk is mapped and unmapped afresh; measured on this
-    project's 2-core machine, that made each chunk about 2x slower on a worker
-    than in the client process.  The thread limits (``OMP_NUM_THREADS`` ...)
+    closed-form chunk is mapped and unmapped afresh, and a chunk runs much
+    slower on a worker than in the client process (docs/benchmarks.md, "The
+    Monte Carlo").  The thread limits (``OMP_NUM_THREADS`` ...)
     are kept.
 
     Returns

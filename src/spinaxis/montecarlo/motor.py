@@ -39,8 +39,8 @@ SUB_CASES = 2048
 #: the long burn of ``tests/test_burn.py``, against 10 nodes and three terms:
 #: the final rates within 6e-5, the attitude within 3.1e-5 and the velocity
 #: within 3.5e-5 of their motion; the error is the dropped third term's, so
-#: 8 nodes gave the same to two digits at 1.3 times the cost
-#: (:func:`spinaxis.burn.final_state`).
+#: 8 nodes gave the same to two digits at a higher cost per case
+#: (:func:`spinaxis.burn.final_state`; docs/benchmarks.md, "The Monte Carlo").
 PREDICTOR: dict[str, Any] = {"nodes": 5, "order": 2, "estimate": False}
 
 #: That accuracy, as fractions of the motion ``(rates, attitude)``: the part

@@ -85,10 +85,10 @@ __all__ = [
 ]
 
 #: Largest number of candidates confirmed by their own trajectory estimate;
-#: beyond it a sample of this size is confirmed.  Measured on this project's
-#: 2-core machine, one thread: 200 estimates take about 0.3 s on the
-#: constant-mass example (in batches) and 1.2 s on the default burn (one by
-#: one), against about 1 s and 13 s for the closed form of 1e6 cases.
+#: beyond it a sample of this size is confirmed.  A trajectory estimate costs
+#: far more than a closed-form case, so the size bounds the confirmation to a
+#: fraction of the closed-form run of a million cases (the timings are in
+#: docs/benchmarks.md, "The Monte Carlo").
 CONFIRM_CASES = 200
 
 #: A case is a candidate when its scaled estimate passes this fraction of
