@@ -108,7 +108,7 @@ class SpinHistory:
         for a, b, load in adiabatic.intervals(segments, burn):
             coef = adiabatic.coefficients(rate, body5, load, burn, a, b)
             r_nodes = np.asarray(coef.r, dtype=float)
-            turned = np.asarray(coef.theta, dtype=float)
+            turned = np.asarray(coef.precession_phase, dtype=float)
             parts.append(_Interval.of(float(a), float(b), angle, r_nodes, turned))
             rate, angle = float(r_nodes[-1]), angle + float(turned[-1])
         return cls(r0, theta0, tuple(parts))

@@ -509,14 +509,14 @@ def _frozen_schedule(y, body, segments, times, burn, subdivide):
         sel = (times >= a) & ((times < b) | last) if k else (times < b) | last
         coef = adiabatic.coefficients(y[2], body, load, burn, a, b)
         spin_end = float(coef.r[..., -1])
-        mean_spin = float(coef.theta[..., -1]) / (b - a)
+        mean_spin = float(coef.precession_phase[..., -1]) / (b - a)
         body_t, load_t, drag = frozen(body, burn, load, 0.5 * (a + b))
         y_frozen = np.array(y, dtype=float)
         y_frozen[2] = mean_spin
         local = np.append(times[sel] - a, b - a)
         states = np.stack(_propagate_validated(y_frozen, body_t, (*load_t[:2], 0.0, *load_t[3:]), local, drag), axis=-1)
         out[sel] = states[:-1]
-        out[sel, 2] = np.interp(times[sel], coef.a + coef.h * (_chebyshev_nodes(coef) + 1.0), coef.r)
+        out[sel, 2] = np.interp(times[sel], coef.a + coef.half_length * (_chebyshev_nodes(coef) + 1.0), coef.r)
         y = states[-1]
         y[2] = spin_end
     return States(*(out[:, k].copy() for k in range(12)))
