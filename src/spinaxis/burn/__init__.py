@@ -46,7 +46,8 @@ Modules
 :mod:`~spinaxis.burn.modes`
     The plant at the nodes, the spin and the rate modes.
 :mod:`~spinaxis.burn.forced`
-    The forced response: an interval's slow :class:`Coefficients`.
+    The forced response: an interval's slow
+    :class:`~spinaxis.burn.forced.Coefficients`.
 :mod:`~spinaxis.burn.slow`
     The modal constants and the slow parts of the state.
 :mod:`~spinaxis.burn.sampler`
@@ -60,10 +61,11 @@ The series needs ``|mu|`` large against the coefficients' rates: ``Omega``,
 ``r`` and ``r + Omega`` away from zero (and ``r - Omega`` for a
 non-symmetric body), a stable spin (``Omega^2 > 0``), and coefficients that
 change slowly on the nutation time scale.  Each interval's
-:attr:`Coefficients.error` is the size of the last kept term of every
-series relative to the first (and the Chebyshev tail of the phase rates):
-the estimate of the truncation error.  :func:`propagate_schedule` and
-:func:`final_state` return its worst value per case; nothing refines the
+``error`` (:class:`~spinaxis.burn.forced.Coefficients`) is the size of the
+last kept term of every series relative to the first (and the Chebyshev
+tail of the phase rates): the estimate of the truncation error.
+:func:`~spinaxis.burn.kernels.propagate_schedule` and
+:func:`~spinaxis.burn.kernels.final_state` return its worst value per case; nothing refines the
 intervals automatically (``subdivide`` cuts each thrust-table segment into
 equal parts).  :func:`spinaxis.analytic.propagate_schedule` refuses a
 result whose estimate reaches :data:`spinaxis.analytic.SERIES_LIMIT` with a

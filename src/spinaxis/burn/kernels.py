@@ -205,9 +205,9 @@ def _case_intervals(schedule, burn, subdivide):
     return out
 
 
-#: Chebyshev nodes of a coast interval (:func:`_coasting`): its coefficients
-#: are constant, so every series is its leading term and the phases are
-#: linear in time, which three nodes integrate exactly.
+#: Chebyshev nodes of a coast interval (past burnout, no axial torque): its
+#: coefficients are constant, so every series is its leading term and the
+#: phases are linear in time, which three nodes integrate exactly.
 COAST_NODES = 3
 
 
@@ -370,7 +370,7 @@ def affine_map(state0, body, schedule, slots, *, burn=None, positions=True, subd
 
 
 def affine_final_state(state0, body, schedule, *, burn=None, positions=True, subdivide=1, nodes=None):
-    """:func:`final_state` with CasADi symbols in its affine inputs.
+    """:func:`~spinaxis.burn.kernels.final_state` with CasADi symbols in its affine inputs.
 
     The burning motion is linear in the transverse state (``p, q, psi,
     phi``, velocity, position) and in the transverse loads (``M1, M2, f1,

@@ -39,7 +39,7 @@ class Sampler:
     Parameters
     ----------
     slow : SlowParts
-        The interval's slow arrays (:func:`slow_parts`).
+        The interval's slow arrays (:func:`~spinaxis.burn.slow.slow_parts`).
     coef : Coefficients
         The interval's coefficients (scalar ends: one burn).
 
@@ -103,7 +103,7 @@ def assemble(at: SlowParts, start, d, positions, out=None) -> States:
         The state at the interval's start (its ``theta`` is added to the
         precession phase).
     d : ndarray
-        The precession constant (:class:`ModalConstants`).
+        The precession constant (:class:`~spinaxis.burn.slow.ModalConstants`).
     positions : bool
         Whether to assemble the displacements.
     out : list of 12 ndarray, optional

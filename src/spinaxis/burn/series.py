@@ -39,7 +39,7 @@ __all__ = [
     "interval_nodes",
 ]
 
-#: Chebyshev-Lobatto nodes per interval (the most :func:`nodes_for` picks).
+#: Chebyshev-Lobatto nodes per interval (the most :func:`~spinaxis.burn.series.nodes_for` picks).
 NODES = 10
 #: Terms of each adiabatic series after the leading one.
 ORDER = 3
@@ -184,7 +184,7 @@ class Calculus:
     order : int, optional
         Terms of each series after the leading one (default :data:`ORDER`).
     estimate : bool, optional
-        If False, no truncation estimate is formed (:attr:`error` stays zero).
+        If False, no truncation estimate is formed (``error`` stays zero).
 
     Attributes
     ----------
