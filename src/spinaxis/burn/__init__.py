@@ -65,12 +65,14 @@ change slowly on the nutation time scale.  Each interval's
 last kept term of every series relative to the first (and the Chebyshev
 tail of the phase rates): the estimate of the truncation error.
 :func:`~spinaxis.burn.kernels.propagate_schedule` and
-:func:`~spinaxis.burn.kernels.final_state` return its worst value per case; nothing refines the
+:func:`~spinaxis.burn.kernels.final_state` return its worst value per
+case; an unstable spin gives an infinite estimate.  Nothing refines the
 intervals automatically (``subdivide`` cuts each thrust-table segment into
 equal parts).  :func:`spinaxis.analytic.propagate_schedule` refuses a
 result whose estimate reaches :data:`spinaxis.analytic.SERIES_LIMIT` with a
-:class:`~spinaxis.errors.ModelError` that points to the numeric model; an
-unstable spin gives an infinite estimate.
+:class:`~spinaxis.errors.ModelError` that points to the numeric model;
+:func:`spinaxis.analytic.final_state` returns the final state without
+looking at the estimate.
 """
 
 from __future__ import annotations
