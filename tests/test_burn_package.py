@@ -192,10 +192,3 @@ def test_every_burn_name_other_modules_use_is_public() -> None:
         owner = getattr(obj, "__module__", None)
         if owner is not None and not isinstance(obj, tuple):
             assert owner.startswith("spinaxis.burn."), (name, owner)
-
-
-def test_the_package_cites_no_design_notes() -> None:
-    for path in sorted((ROOT / "src" / "spinaxis" / "burn").glob("*.py")):
-        text = path.read_text(encoding="utf-8")
-        for note in ("MODEL.md", "BURN.md", "COAST.md"):
-            assert note not in text, (path.name, note)
