@@ -55,7 +55,7 @@ from pydantic import ValidationError
 from spinaxis import validity
 from spinaxis.errors import ModelError, ScenarioError
 from spinaxis.estimators.settings import FILTERS, EstimatorSection, SensorsSection
-from spinaxis.model import TIME_RTOL
+from spinaxis.model import time_tolerance
 from spinaxis.propulsion import Burn
 from spinaxis.quantities import STATE_UNITS
 
@@ -402,8 +402,8 @@ class EstimationProblem:
     @property
     def t_limit(self) -> float:
         """Latest time a filter can reach, s: :attr:`t_end` plus the core's
-        time tolerance (:data:`spinaxis.model.TIME_RTOL` ``* max(1, t_end)``)."""
-        return self.t_end + TIME_RTOL * max(1.0, abs(self.t_end))
+        time tolerance (:func:`spinaxis.model.time_tolerance` of ``t_end``)."""
+        return self.t_end + time_tolerance(self.t_end)
 
     def segment_of(self, t: float) -> int:
         """Index of the segment holding time ``t`` (a boundary belongs to the

@@ -56,7 +56,7 @@ from spinaxis import analytic
 from spinaxis import backend as bk
 from spinaxis.controllers.design.settings import AXES, TERMINAL_METRICS, ControlSection
 from spinaxis.errors import ModelError, ScenarioError
-from spinaxis.model import TIME_RTOL, overlay, triangle_violation
+from spinaxis.model import overlay, time_tolerance, triangle_violation
 from spinaxis.propulsion import Burn, Propulsion
 from spinaxis.scenario import Scenario, scenario_to_dict, validate_scenario_dict
 
@@ -438,7 +438,7 @@ def robust_cases(corners, state0, disturbance, duration: float) -> list[Case]:
         that is earlier.  Labels carry ``", t = <time> s"`` when the time is
         not ``duration``, so the first case stays ``"nominal"``.
     """
-    tol = TIME_RTOL * max(1.0, abs(duration))
+    tol = time_tolerance(duration)
     cases = []
     for corner in corners:
         times = [duration]

@@ -31,6 +31,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from spinaxis import analytic
+from spinaxis.model import TIME_RTOL
 from spinaxis.progress import Progress, report
 
 from .decisions import segment_profile
@@ -123,7 +124,7 @@ def pulses_from_profile(problem: DesignProblem, profile) -> tuple[list[list[floa
             m = row[2 + index]
             sgn = 0 if abs(m) <= 1e-3 * bound else (1 if m > 0 else -1)
             impulse = m * (row[1] - row[0])
-            if sgn and current is not None and current[0] == sgn and abs(current[3] - row[0]) < 1e-9 * T:
+            if sgn and current is not None and current[0] == sgn and abs(current[3] - row[0]) < TIME_RTOL * T:
                 current[1] += impulse
                 current[2] += impulse * 0.5 * (row[0] + row[1])
                 current[3] = row[1]

@@ -45,7 +45,7 @@ import numpy as np
 
 from spinaxis import analytic, linear
 from spinaxis.errors import ModelError
-from spinaxis.model import TIME_RTOL, Piece
+from spinaxis.model import Piece, time_tolerance
 
 from .predictors import case_pieces, control_pieces
 from .problem import DesignProblem
@@ -362,7 +362,7 @@ def _shooting_chain(problem: DesignProblem, index: int, torques, rows: Constrain
 def _burning_pieces(problem: DesignProblem, index: int, burn) -> list[Piece]:
     """The case's control pieces, cut at the rows of the thrust table (each piece in one table segment)."""
     cuts = [] if burn is None else [float(t) for t in np.asarray(burn.times)]
-    tol = TIME_RTOL * max(1.0, problem.cases[index].time)
+    tol = time_tolerance(problem.cases[index].time)
     out = []
     for piece in case_pieces(problem, problem.cases[index].time):
         inside = [t for t in cuts if piece.t_start + tol < t < piece.t_end - tol]

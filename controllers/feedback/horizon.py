@@ -68,7 +68,7 @@ import numpy as np
 from spinaxis import burn as adiabatic
 from spinaxis.errors import ModelError
 from spinaxis.estimators.spin import SpinHistory
-from spinaxis.model import TIME_RTOL
+from spinaxis.model import TIME_RTOL, time_tolerance
 
 __all__ = ["REGULATED_STATE", "PAST_END", "SegmentMap", "Horizon", "ModelGrid"]
 
@@ -199,7 +199,7 @@ class ModelGrid:
         self.period = float(period)
         self.past_end = past_end
         self.duration = self.schedule[-1][1]
-        self.tolerance = TIME_RTOL * max(1.0, self.duration)
+        self.tolerance = time_tolerance(self.duration)
         # The last segment that starts inside the run.
         self.last_active = max(0, int(np.ceil(self.duration / self.period - TIME_RTOL)) - 1)
         self._r = [float(state0[2])]

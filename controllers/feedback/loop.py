@@ -54,7 +54,7 @@ from spinaxis.controllers.design.settings import ControlSection
 from spinaxis.controllers.feedback.settings import CONTROLLERS, LoopSection
 from spinaxis.errors import ModelError, ScenarioError
 from spinaxis.estimators.sensors import SensorModel, sample_count
-from spinaxis.model import TIME_RTOL, overlay
+from spinaxis.model import TIME_RTOL, overlay, time_tolerance
 from spinaxis.progress import Progress, report
 from spinaxis.resources import check_memory
 from spinaxis.scenario import Scenario, scenario_to_dict, validate_scenario_dict
@@ -90,11 +90,6 @@ def loop_scenario(scenario: Scenario, **overrides: Any) -> Scenario:
     loop.update(overrides)
     data["loop"] = loop
     return validate_scenario_dict(data)
-
-
-def _tolerance(t: float) -> float:
-    """Times within this (s) of ``t`` are the same instant (as in :func:`spinaxis.model.overlay`)."""
-    return TIME_RTOL * max(1.0, abs(t))
 
 
 def _in(grid: np.ndarray, t: float, tol: float) -> bool:
@@ -426,7 +421,7 @@ class ClosedLoop:
         self._pending = np.zeros(2)  # command computed last period, applied this one (delay)
         self.recorder = Recorder()
         # t = 0: fuse the first samples; the navigation state starts from the prior mean.
-        self._filter.update(self._sense(0.0, self.state, _tolerance(0.0)))
+        self._filter.update(self._sense(0.0, self.state, time_tolerance(0.0)))
         self.nav = self._navigator(self.state.copy(), 0.0, 0.0, [])
         self.wall_time_s = time.perf_counter() - start
 
@@ -466,7 +461,7 @@ class ClosedLoop:
 
     def _step_impl(self, t_k: float, t_k1: float) -> None:
         """Command at ``t_k``, then sense and estimate at every row up to ``t_k1`` on the propagated truth."""
-        tol = _tolerance(t_k1)
+        tol = time_tolerance(t_k1)
         if t_k1 - t_k <= tol:
             return  # a last period shorter than the time tolerance: nothing to fly
         pieces = self._actuate(self._command(t_k), t_k, t_k1, tol)

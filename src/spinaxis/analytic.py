@@ -157,6 +157,7 @@ import numpy as np
 from . import backend as bk
 from .divdiff import ExpBasis
 from .errors import ModelError
+from .model import time_tolerance
 from .quantities import STATE_NAMES, States
 
 __all__ = [
@@ -747,7 +748,7 @@ def propagate_schedule(
     if not np.all(np.isfinite(t)):
         raise ModelError("t must be finite")
     start, end = schedule[0][0], schedule[-1][1]
-    tol = 1e-9 * max(1.0, abs(end))
+    tol = time_tolerance(end)
     if t.size and (t.min() < start - tol or t.max() > end + tol):
         raise ModelError(f"sample times must lie in the schedule [{start}, {end}] s")
     if warn and np.any(is_unstable(body, state0[2])):

@@ -31,6 +31,7 @@ from .errors import ScenarioError
 __all__ = [
     "TRIANGLE_RTOL",
     "TIME_RTOL",
+    "time_tolerance",
     "Piece",
     "overlay",
     "overlay_pieces",
@@ -56,6 +57,29 @@ TRIANGLE_RTOL = 1e-12
 #: Relative tolerance (times ``max(1, |t|)`` in s) below which two
 #: breakpoints of a schedule or a control profile are the same instant.
 TIME_RTOL = 1e-9
+
+
+def time_tolerance(scale: float) -> float:
+    """Times closer than this (s) near ``scale`` are the same instant.
+
+    Parameters
+    ----------
+    scale : float
+        Time that sets the size of the tolerance, s (a duration, a schedule's
+        end or the time being compared).
+
+    Returns
+    -------
+    float
+        :data:`TIME_RTOL` ``* max(1, |scale|)``, s.
+
+    Examples
+    --------
+    >>> time_tolerance(60.0) == TIME_RTOL * 60.0, time_tolerance(0.0) == TIME_RTOL
+    (True, True)
+    """
+    return TIME_RTOL * max(1.0, abs(scale))
+
 
 _INERTIA_NAMES = ("D1", "D2", "D3")
 
@@ -635,7 +659,7 @@ def overlay_pieces(schedule, control, *, start=None, end=None) -> list[Piece]:
     rows = [tuple(float(v) for v in row[:2]) for row in control]
     start = float(schedule[0][0]) if start is None else float(start)
     end = float(schedule[-1][1]) if end is None else float(end)
-    tol = TIME_RTOL * max(1.0, abs(end))
+    tol = time_tolerance(end)
     points = sorted([start, end] + [float(t) for seg in schedule for t in seg[:2]] + [t for row in rows for t in row])
     edges = [start]
     for t in points:
