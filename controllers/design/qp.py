@@ -181,6 +181,33 @@ def _cones(qp: CondensedQP, x: np.ndarray, offsets, weights=None):
 #: Facets of the inscribed polygon of the phase-1 QP.
 _POLYGON_SIDES = 16
 
+#: Proximal weight of the variables without curvature (the slacks of an
+#: impulse budget), relative to the largest effort weight (at least 1).
+_PROXIMAL_RTOL = 1e-4
+
+
+def _proximal(hessian: np.ndarray, curved: float = 0.0) -> np.ndarray:
+    """Diagonal added to the effort Hessian in the QP subproblems.
+
+    Variables without curvature get a proximal term: it changes the steps,
+    not the fixed point (the KKT conditions of the problem), and keeps the
+    plugin's QPs strictly convex.
+
+    Parameters
+    ----------
+    hessian : ndarray, shape (n,)
+        Diagonal of the effort Hessian (:attr:`CondensedQP.hessian`).
+    curved : float, optional
+        Added to the variables that have curvature.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        ``curved`` where ``hessian > 0``, else :data:`_PROXIMAL_RTOL` times
+        ``max(1, max(hessian))``.
+    """
+    return np.where(hessian > 0.0, curved, _PROXIMAL_RTOL * float(np.max(hessian, initial=1.0)))
+
 
 def _polygon_start(qp: CondensedQP, x: np.ndarray, offsets, solver_for, inscribed: bool = True):
     """Phase 1 of :func:`sequential_qp`: polygon QP and multiplier estimates.
@@ -212,7 +239,7 @@ def _polygon_start(qp: CondensedQP, x: np.ndarray, offsets, solver_for, inscribe
     uba = np.concatenate(upper + ([qp.uba - qp.A @ x] if m_lin else []))
     lba = np.concatenate([-np.inf * np.ones(_POLYGON_SIDES * cone)] + ([qp.lba - qp.A @ x] if m_lin else []))
     solver = solver_for(A.shape[0])
-    H = np.diag(qp.hessian + np.where(qp.hessian > 0.0, 1e-12, 1e-4 * float(np.max(qp.hessian, initial=1.0))))
+    H = np.diag(qp.hessian + _proximal(qp.hessian, curved=1e-12))
     sol = solver(h=H, g=qp.hessian * x, a=A, lba=lba, uba=uba, lbx=qp.lbx - x, ubx=qp.ubx - x)
     stats = solver.stats()
     if not stats.get("success", False):
@@ -308,12 +335,8 @@ class _SequentialQP:
         self.qp_solver, self.qp_options = qp_solver, qp_options
         n = qp.hessian.shape[0]
         self.n = n
-        # Variables without curvature (the slacks of an impulse budget) get a
-        # proximal term in the subproblems only: it changes the steps, not the
-        # fixed point (the KKT conditions of the problem), and keeps daqp's QPs
-        # strictly convex.
-        proximal = np.where(qp.hessian > 0.0, 0.0, 1e-4 * float(np.max(qp.hessian, initial=1.0)))
-        self.H0 = np.diag(qp.hessian + proximal)
+        # The proximal term is in the subproblems only (see _proximal).
+        self.H0 = np.diag(qp.hessian + _proximal(qp.hessian))
         self.m_cone, self.m_lin = sum(len(block["names"]) for block in qp.blocks), qp.A.shape[0]
         self.solver = self.conic("subproblem", self.m_cone + self.m_lin)
         self.mu = np.zeros(self.m_cone)
