@@ -8,8 +8,8 @@ it)::
 in s, rad/s, rad and m/s.  An empty field means that sensor has no sample at
 that time; it is skipped by the filters, never read as zero.  ``t`` must be
 present on every row and increase strictly.  The columns may come in any
-order; the velocity columns are optional (both or neither).  Blank lines
-are ignored.
+order; the velocity columns are optional (both or neither).  Blank rows
+(no text, or separators only) are ignored.
 
 Estimate file (``spinaxis estimate`` writes it)::
 
@@ -23,7 +23,9 @@ in it: an empty field is the only "no value", and a non-finite value
 anywhere else refuses the file.
 
 Errors in a measurement file raise :class:`~spinaxis.errors.InputFileError`
-with the 1-based line and column (CSV field) number.
+with the 1-based line and column (CSV field) number.  Both files are read
+and written through :mod:`spinaxis.csvio`, like every CSV file of the
+package.
 """
 
 from __future__ import annotations
@@ -35,9 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
-from spinaxis.atomic import replacing
-from spinaxis.errors import InputFileError, ModelError
-from spinaxis.profile import csv_rows, shown
+from spinaxis.csvio import csv_rows, data_rows, number, read_header, shown, write_table
+from spinaxis.errors import InputFileError
 
 from .result import Estimate
 from .sensors import MEASUREMENT_COLUMNS, REQUIRED_COLUMNS, VELOCITY_COLUMNS, Measurements
@@ -49,12 +50,6 @@ __all__ = [
     "read_estimates",
     "estimate_header",
 ]
-
-
-def _fmt(value: float) -> str:
-    """Shortest text that reads back to the same float; '' for NaN."""
-    value = float(value)
-    return "" if math.isnan(value) else repr(value)
 
 
 def read_measurements(path: str | os.PathLike[str]) -> Measurements:
@@ -96,10 +91,7 @@ def read_measurements(path: str | os.PathLike[str]) -> Measurements:
 
 def _measurement_header(table, source: str) -> list[str]:
     """The column names of line 1, checked: known, unique, and all required present."""
-    line, header = next(table, (1, None))
-    if header is None:
-        raise InputFileError(source, 1, None, f"empty file: expected the header {','.join(REQUIRED_COLUMNS)}")
-    names = [name.strip() for name in header]
+    line, names = read_header(table, source, describe=",".join(REQUIRED_COLUMNS))
     seen: dict[str, int] = {}
     for col, name in enumerate(names, start=1):
         if name not in MEASUREMENT_COLUMNS:
@@ -129,9 +121,7 @@ def _measurement_rows(table, names: list[str], source: str) -> list[list[float]]
     t_col = names.index("t")
     rows: list[list[float]] = []
     previous = None
-    for line, fields in table:
-        if not fields or all(not f.strip() for f in fields) and len(fields) <= 1:
-            continue  # a blank line
+    for line, fields in data_rows(table):
         values = _measurement_row(fields, names, source, line)
         t = values[t_col]
         if previous is not None and not t > previous:
@@ -161,55 +151,17 @@ def _measurement_row(fields: list[str], names: list[str], source: str, line: int
                 raise InputFileError(source, line, col, "t: empty time (every row needs one)")
             values.append(math.nan)
             continue
-        value = _number(text, source, line, col, f"{name}: ")
-        if not math.isfinite(value):
-            raise InputFileError(
-                source,
-                line,
-                col,
-                f"{name}: must be a finite number, got {shown(text)} (leave the field empty when there is no sample)",
-            )
-        values.append(value)
+        values.append(number(text, source, line, col, name, note="leave the field empty when there is no sample"))
     return values
 
 
-def _number(text: str, source: str, line: int, col: int, what: str = "") -> float:
-    """``float(text)``, or an InputFileError at (line, col) prefixed by ``what``."""
-    try:
-        return float(text)
-    except ValueError:
-        raise InputFileError(source, line, col, f"{what}{shown(text)} is not a number") from None
-
-
-def _check_finite(path: Path, header: list[str], arrays: list[np.ndarray], empty: tuple[str, ...]) -> None:
-    """Refuse a table with an infinity, or a NaN outside the columns where it means "no value"."""
-    for name, values in zip(header, arrays):
-        values = np.asarray(values, dtype=float)
-        bad = np.isinf(values) if name in empty else ~np.isfinite(values)
-        if bad.any():
-            k = int(np.flatnonzero(bad)[0])
-            raise ModelError(
-                f"{path}: {name} = {float(values[k])!r} at t = {float(arrays[0][k])!r} s (row {k + 1}) "
-                "is not a finite number, so the file was not written"
-            )
-
-
-def _write_table(
+def _write_columns(
     path: str | os.PathLike[str], header: list[str], arrays: list[np.ndarray], empty: tuple[str, ...] = ()
 ) -> Path:
-    """Write equal-length columns as CSV, floats in their shortest exact form.
-
-    A NaN in one of the ``empty`` columns is written as an empty field (no
-    sample, no update); any other non-finite value refuses the whole table
-    (:class:`~spinaxis.errors.ModelError`), so no file holds NaN or inf.
-    """
-    out = Path(path)
-    _check_finite(out, header, arrays, empty)
-    with replacing(out, encoding="utf-8", newline="") as handle:
-        handle.write(",".join(header) + "\n")
-        for row in zip(*arrays):
-            handle.write(",".join(_fmt(v) for v in row) + "\n")
-    return out
+    """Equal-length columns as one table (:func:`spinaxis.csvio.write_table`); a NaN in an
+    ``empty`` column is an empty field (no sample, no update), any other non-finite value
+    refuses the table."""
+    return write_table(path, header, np.column_stack([np.asarray(a, dtype=float) for a in arrays]), empty)
 
 
 def write_measurements(measurements: Measurements, path: str | os.PathLike[str]) -> Path:
@@ -234,7 +186,7 @@ def write_measurements(measurements: Measurements, path: str | os.PathLike[str])
     """
     columns = ["t", *measurements.columns]
     arrays = [measurements.t] + [measurements.column(c) for c in columns[1:]]
-    return _write_table(path, columns, arrays, empty=measurements.columns)
+    return _write_columns(path, columns, arrays, empty=measurements.columns)
 
 
 def estimate_header(estimate: Estimate) -> list[str]:
@@ -279,7 +231,7 @@ def write_estimates(estimate: Estimate, path: str | os.PathLike[str]) -> Path:
     arrays += [estimate.value(c) for c in cols]
     arrays += [estimate.sigma(c) for c in cols]
     arrays.append(estimate.nis)
-    return _write_table(path, estimate_header(estimate), arrays, empty=("nis",))
+    return _write_columns(path, estimate_header(estimate), arrays, empty=("nis",))
 
 
 def read_estimates(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
@@ -298,24 +250,23 @@ def read_estimates(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
     Raises
     ------
     spinaxis.errors.InputFileError
-        If the header lacks ``t`` or ``nis`` or a field is not a number.
+        If the file is empty, the header lacks ``t`` or ``nis``, a row has
+        the wrong number of fields or a field is not a finite number.
     """
     source = os.fspath(path)
     with contextlib.closing(csv_rows(path)) as table:
-        header = [h.strip() for h in next(table, (1, []))[1]]
+        _, header = read_header(table, source, describe="t,<name>...,sd_<name>...,nis")
         for needed in ("t", "nis"):
             if needed not in header:
                 raise InputFileError(source, 1, None, f"missing column {needed!r}")
         rows = []
-        for line, fields in table:
-            if not fields:
-                continue
+        for line, fields in data_rows(table):
             if len(fields) != len(header):
                 raise InputFileError(source, line, None, f"expected {len(header)} fields, got {len(fields)}")
             rows.append(
                 [
-                    _number(text.strip(), source, line, col) if text.strip() else math.nan
-                    for col, text in enumerate(fields, start=1)
+                    number(text, source, line, col, name) if text.strip() else math.nan
+                    for col, (name, text) in enumerate(zip(header, fields), start=1)
                 ]
             )
     data = np.array(rows, dtype=float).reshape(-1, len(header))

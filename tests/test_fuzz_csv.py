@@ -36,7 +36,6 @@ from fuzzing import (
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from spinaxis.profile import PROFILE_COLUMNS, write_profile
 from spinaxis.quantities import CSV_COLUMNS
 from spinaxis.scenario import (
     CONSTANT_MASS_TOML,
@@ -45,6 +44,7 @@ from spinaxis.scenario import (
     example_scenario,
     loads_scenario,
 )
+from spinaxis.torque_profile import PROFILE_COLUMNS, write_profile
 
 MEASUREMENT_COLUMNS = ("gyro_p", "gyro_q", "gyro_r", "att_psi", "att_phi", "vel_x", "vel_y")
 #: Names an error may start with besides the file position (the scenario's keys it is checked against).
@@ -145,7 +145,7 @@ LONG = b"1" * 200_000  # longer than the csv module's field limit (131072)
 
 @settings(FUZZ, max_examples=400)
 @given(case=measurement_files, kind=st.sampled_from(("kf", "ukf")), smooth=st.booleans())
-# Crashes found and fixed in estimators/io.py and spinaxis.profile.csv_rows:
+# Crashes found and fixed in estimators/io.py and spinaxis.csvio.csv_rows:
 @example(
     case=Case(MEASUREMENTS + b"0.04,0.01,0.005,6.2832,caf\xe9,\n", "latin-1; was: UnicodeDecodeError"),
     kind="kf",
@@ -188,7 +188,7 @@ def warm_started(path: Path, out: Path) -> str | None:
 
 @settings(FUZZ, max_examples=250)
 @given(case=profile_files, use=st.sampled_from(("montecarlo", "montecarlo", "warm start")))
-# Crashes found and fixed in spinaxis.profile:
+# Crashes found and fixed in spinaxis.torque_profile and spinaxis.csvio:
 @example(case=Case(PROFILE + b"30.5,40,0,0 # caf\xe9\n", "latin-1; was: UnicodeDecodeError"), use="montecarlo")
 @example(case=Case(PROFILE + b"30.5,40,0," + LONG + b"\n", "a long field; was: csv.Error"), use="montecarlo")
 @example(case=Case(b"\xef\xbb\xbf" + PROFILE, "a BOM; was: refused, header"), use="montecarlo")

@@ -20,9 +20,9 @@ from spinaxis.controllers.design.shooting import solve_multiple_shooting
 from spinaxis.controllers.design.verification import TerminalMetrics
 from spinaxis.errors import InputFileError
 from spinaxis.model import overlay
-from spinaxis.profile import PROFILE_COLUMNS, read_profile
 from spinaxis.quantities import METRIC_NAMES
 from spinaxis.scenario import CONSTANT_MASS_TOML, example_scenario, loads_scenario
+from spinaxis.torque_profile import PROFILE_COLUMNS, read_profile
 from spinaxis.trajectory import metrics_from_state
 
 SUMMARY_KEYS = {"solver", "status", "iterations", "wall_time_s", "cost", "predicted", "verified", "uncontrolled"}

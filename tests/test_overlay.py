@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from spinaxis.errors import InputFileError
 from spinaxis.model import TIME_RTOL, Loads, Schedule, Segment, overlay, overlay_pieces
-from spinaxis.profile import PROFILE_COLUMNS, Profile, read_profile, write_profile
+from spinaxis.torque_profile import PROFILE_COLUMNS, Profile, read_profile, write_profile
 
 
 def _load_at(schedule, rows, t):

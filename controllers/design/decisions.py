@@ -3,7 +3,7 @@
 The solver's decision is the torque of each axis on each segment (N m,
 segments mode) or the pulse switching times (s, pulse mode); the profile is
 the rows ``t_start, t_end, M1, M2`` (s, s, N m, N m) of
-:mod:`spinaxis.profile`.  :func:`decode` turns a solve into both,
+:mod:`spinaxis.torque_profile`.  :func:`decode` turns a solve into both,
 :func:`segment_torques` averages a profile back onto the segments (a warm
 start), and :func:`profile_integrals` gives the effort and the impulse of a
 profile.

@@ -1,7 +1,7 @@
 """Files of the optimiser: the torque profile (CSV) and the summary (JSON).
 
 The profile is written and read by the one profile file of the package,
-:mod:`spinaxis.profile` (header ``t_start,t_end,M1,M2``); the summary by
+:mod:`spinaxis.torque_profile` (header ``t_start,t_end,M1,M2``); the summary by
 :func:`spinaxis.jsonio.write_json`.
 """
 
@@ -12,7 +12,7 @@ import os
 import numpy as np
 
 from spinaxis.jsonio import write_json
-from spinaxis.profile import read_profile, write_profile
+from spinaxis.torque_profile import read_profile, write_profile
 
 __all__ = ["write_result", "read_warm_start"]
 
@@ -57,6 +57,6 @@ def read_warm_start(path: str | os.PathLike[str]) -> np.ndarray:
     ------
     InputFileError
         A wrong header, a bad value, or rows that do not follow each other
-        (:func:`spinaxis.profile.read_profile` with ``contiguous=True``).
+        (:func:`spinaxis.torque_profile.read_profile` with ``contiguous=True``).
     """
     return read_profile(path, contiguous=True).array()

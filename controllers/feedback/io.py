@@ -5,19 +5,19 @@ state; s, rad/s, rad, m/s, m), then ``est_<name>`` for each estimated
 quantity, then ``cmd_M1,cmd_M2,app_M1,app_M2`` (N m).  ``app_*`` is the
 control torque (without the disturbance) applied from that row to the next,
 so the plant can be re-integrated from the file with the ``[truth]`` loads.
+The file is read and written through :mod:`spinaxis.csvio`, like every CSV
+file of the package.
 """
 
 from __future__ import annotations
 
-import csv
-import math
+import contextlib
 import os
 from pathlib import Path
 
 import numpy as np
 
-from spinaxis.atomic import replacing
-from spinaxis.errors import InputFileError
+from spinaxis.csvio import csv_rows, numeric_rows, read_header, write_table
 from spinaxis.jsonio import write_json
 
 from .result import ClosedLoopResult
@@ -38,17 +38,15 @@ def write_run(result: ClosedLoopResult, path: str | os.PathLike[str]) -> Path:
     Returns
     -------
     Path
-        The file written (a temporary file renamed:
-        :func:`spinaxis.atomic.replacing`).
+        The file written (:func:`spinaxis.csvio.write_table`: replaced whole
+        once complete).
+
+    Raises
+    ------
+    ModelError
+        A value that is not finite; nothing is written.
     """
-    path = Path(path)
-    table = result.table()
-    with replacing(path, encoding="utf-8", newline="") as fh:
-        writer = csv.writer(fh)
-        writer.writerow(result.columns)
-        for row in table:
-            writer.writerow([repr(float(v)) for v in row])
-    return path
+    return write_table(path, result.columns, result.table())
 
 
 def read_run(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
@@ -67,22 +65,14 @@ def read_run(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
     Raises
     ------
     InputFileError
-        A field that is not a finite number (line and column named).
+        An empty file, a row with the wrong number of fields (its line) or
+        a field that is not a finite number (line and column named).
     """
-    path = Path(path)
-    with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
-    header = rows[0]
-    data = np.empty((len(rows) - 1, len(header)))
-    for i, row in enumerate(rows[1:], start=2):
-        for j, text in enumerate(row):
-            try:
-                value = float(text)
-            except ValueError:
-                raise InputFileError(str(path), i, j + 1, f"{header[j]}: {text!r} is not a number") from None
-            if not math.isfinite(value):
-                raise InputFileError(str(path), i, j + 1, f"{header[j]}: {text!r} is not finite")
-            data[i - 2, j] = value
+    source = os.fspath(path)
+    with contextlib.closing(csv_rows(path)) as table:
+        _, header = read_header(table, source, describe="t,p,q,r,psi,phi,theta,vx,vy,vz,x,y,z,...")
+        rows = [values for _, values in numeric_rows(table, source, header)]
+    data = np.array(rows, dtype=float).reshape(-1, len(header))
     return {name: data[:, j] for j, name in enumerate(header)}
 
 

@@ -313,7 +313,7 @@ def _simulate_in_chunks(scenario: Scenario, args: argparse.Namespace, options: d
     metrics."""
     import numpy as np
 
-    from .atomic import replacing
+    from .csvio import table_writer
     from .progress import progress_bar, report
     from .quantities import CSV_COLUMNS
     from .resources import CSV_BYTES_PER_SAMPLE, check_disk
@@ -327,10 +327,9 @@ def _simulate_in_chunks(scenario: Scenario, args: argparse.Namespace, options: d
     bar = progress_bar(getattr(args, "quiet", False))
     done, first, last = 0, None, None
     try:
-        with replacing(args.out, encoding="utf-8", newline="") as handle:
-            handle.write(",".join(CSV_COLUMNS) + "\n")
+        with table_writer(args.out, CSV_COLUMNS) as write:
             for piece in simulate_chunks(scenario, args.model, **options):
-                piece.write_rows(handle)
+                write(piece.table())
                 first = piece if first is None else first
                 last, done = piece, done + len(piece)
                 report(bar, "simulate", done, scenario.steps)

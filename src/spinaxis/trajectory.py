@@ -29,9 +29,9 @@ from typing import Any
 
 import numpy as np
 
+from .csvio import csv_rows, numeric_rows, read_header, write_table
 from .errors import InputFileError, ScenarioError
 from .model import Body
-from .profile import csv_rows, shown
 from .quantities import CSV_COLUMNS
 
 __all__ = [
@@ -299,26 +299,25 @@ class Trajectory:
         ----------
         path : str or path-like
             Output file; replaced whole once written
-            (:func:`spinaxis.atomic.replacing`).
+            (:func:`spinaxis.csvio.write_table`).
+
+        Raises
+        ------
+        ModelError
+            A sample that is not finite; nothing is written.
         """
-        from .atomic import replacing
+        write_table(path, CSV_COLUMNS, self.table())
 
-        with replacing(path, encoding="utf-8", newline="") as handle:
-            handle.write(",".join(CSV_COLUMNS) + "\n")
-            self.write_rows(handle)
+    def table(self) -> np.ndarray:
+        """The rows of the CSV file: ``t`` and the 12 states.
 
-    def write_rows(self, handle) -> None:
-        """Write the samples as CSV rows (no header) to an open text file.
-
-        Parameters
-        ----------
-        handle : file object
-            Open for writing text; rows are ``t`` and the 12 states, ``repr``
-            precision (the format of :meth:`to_csv`).
+        Returns
+        -------
+        ndarray, shape (N, 13)
+            Columns in the order of
+            :data:`~spinaxis.quantities.CSV_COLUMNS` (s, rad/s, rad, m/s, m).
         """
-        data = np.column_stack([self.t, self.states])
-        for row in data.tolist():
-            handle.write(",".join(map(repr, row)) + "\n")
+        return np.column_stack([self.t, self.states])
 
     @classmethod
     def from_csv(
@@ -351,25 +350,9 @@ class Trajectory:
             column).
         """
         source = os.fspath(path)
-        rows: list[list[float]] = []
         with contextlib.closing(csv_rows(path)) as table:
-            header = next(table, (1, None))[1]
-            if header is None or [h.strip() for h in header] != list(CSV_COLUMNS):
-                raise InputFileError(source, 1, None, f"header must be {','.join(CSV_COLUMNS)}")
-            for line, row in table:
-                if not row or all(not cell.strip() for cell in row):
-                    continue
-                if len(row) != len(CSV_COLUMNS):
-                    raise InputFileError(source, line, None, f"expected {len(CSV_COLUMNS)} columns, got {len(row)}")
-                values = []
-                for column, cell in enumerate(row, start=1):
-                    try:
-                        values.append(float(cell))
-                    except ValueError:
-                        raise InputFileError(source, line, column, f"not a number: {shown(cell)}") from None
-                    if not math.isfinite(values[-1]):
-                        raise InputFileError(source, line, column, f"must be finite, got {shown(cell)}")
-                rows.append(values)
+            read_header(table, source, CSV_COLUMNS)
+            rows = [values for _, values in numeric_rows(table, source, CSV_COLUMNS)]
         if not rows:
             raise InputFileError(source, None, None, "no data rows")
         data = np.array(rows, dtype=float)

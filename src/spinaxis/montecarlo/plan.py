@@ -3,7 +3,7 @@
 :func:`make_plan` reads a scenario's ``[dispersions]`` and ``[montecarlo]``
 sections (:mod:`spinaxis.montecarlo.settings`) and its nominal body, initial
 state and loads, adds an optional torque profile
-(:func:`spinaxis.profile.read_profile`, :func:`spinaxis.model.overlay`) and
+(:func:`spinaxis.torque_profile.read_profile`, :func:`spinaxis.model.overlay`) and
 returns a :class:`Plan`: plain floats and tuples (and the nominal motor, a
 frozen :class:`~spinaxis.propulsion.Propulsion`), small and picklable, so
 that it travels cheaply to ``dask.distributed`` workers.  Everything a chunk
@@ -21,10 +21,10 @@ import numpy as np
 
 from ..errors import ModelError, ScenarioError
 from ..model import overlay
-from ..profile import read_profile
 from ..propulsion import Propulsion
 from ..quantities import STATE_UNITS
 from ..scenario import Scenario
+from ..torque_profile import read_profile
 from ..validity import THRESHOLD, check_initial
 from .settings import DISPERSION_KEYS, DispersionsSection, MonteCarloSection, spread_components
 
