@@ -311,7 +311,7 @@ def test_synth_refuses_a_record_that_cannot_fit(tmp_path, monkeypatch, capsys) -
     monkeypatch.setenv("SPINAXIS_MEMORY_LIMIT", "1M")  # the 60 s default needs about 3.6 MiB
     with pytest.raises(ScenarioError) as info:
         synthesize(spinaxis.example_scenario("constant-mass"), seed=1)
-    assert info.value.field == "sensors.gyro_rate" and "limit of 1 MiB" in info.value.reason
+    assert info.value.field == "sensors.gyro_rate" and "limit of 1.00 MiB" in info.value.reason
     out = tmp_path / "meas.csv"
     assert main(["synth", "--out", str(out)]) == 2
     err = capsys.readouterr().err.splitlines()

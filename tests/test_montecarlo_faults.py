@@ -164,7 +164,7 @@ def test_a_study_that_cannot_fit_in_memory_is_refused_before_it_starts(tmp_path,
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 1
     assert err[0].startswith("spinaxis: error: montecarlo.cases: needs about 4.53 GiB of memory")
-    assert "more than the limit of 160 MiB" in err[0] and "lower --cases" in err[0]
+    assert "more than the limit of 160.00 MiB" in err[0] and "lower --cases" in err[0]
     assert not out.exists()
     # The same study in the library, by its field.
     with pytest.raises(ScenarioError) as info:
@@ -187,7 +187,7 @@ def test_the_estimate_counts_the_kept_inputs(tmp_path, capsys, monkeypatch) -> N
     args = ["montecarlo", "--cases", "1000000", "--out", str(tmp_path / "stats.json"), "--threads", "1"]
     assert cli.main([*args, "--samples", str(samples)]) == 2
     err = capsys.readouterr().err
-    assert "montecarlo.cases: needs about 217 MiB" in err and "--samples" in err
+    assert "montecarlo.cases: needs about 217.00 MiB" in err and "--samples" in err
     assert not samples.exists()
 
 

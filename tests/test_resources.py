@@ -6,6 +6,7 @@ import os
 import stat
 import subprocess
 import sys
+import types
 import warnings
 
 import numpy as np
@@ -14,7 +15,7 @@ import pytest
 import spinaxis
 from spinaxis import resources
 from spinaxis.atomic import replacing
-from spinaxis.errors import ModelError, ScenarioError
+from spinaxis.errors import ModelError, ResourceCheckWarning, ScenarioError
 from spinaxis.scenario import CONSTANT_MASS_TOML, load_scenario
 from spinaxis.simulate import simulate_chunks
 
@@ -51,6 +52,71 @@ def test_the_limit_can_be_set_and_is_checked(tmp_path, monkeypatch) -> None:
     monkeypatch.setenv("SPINAXIS_MEMORY_LIMIT", "lots")
     with pytest.raises(ScenarioError, match="SPINAXIS_MEMORY_LIMIT"):
         resources.memory_limit()
+
+
+def test_sizes_are_parsed_with_bare_suffixes_binary() -> None:
+    assert resources.parse_size("1M") == 2**20 and resources.parse_size("10k") == 10 * 2**10
+    assert resources.parse_size("1.5 G") == 3 * 2**29 and resources.parse_size("2T") == 2 * 2**40
+    assert resources.parse_size("500MB") == 500 * 10**6 and resources.parse_size("2GiB") == 2 * 2**30
+    assert resources.parse_size("123456") == 123456
+    for bad in ("lots", "0", "-1M", "1X"):
+        with pytest.raises(ValueError, match="not a size"):
+            resources.parse_size(bad)
+
+
+def test_the_limit_is_a_share_of_what_psutil_says_is_available(monkeypatch) -> None:
+    import psutil
+
+    monkeypatch.delenv("SPINAXIS_MEMORY_LIMIT", raising=False)
+    available = 10 * 2**30
+    monkeypatch.setattr(
+        psutil, "virtual_memory", lambda: types.SimpleNamespace(available=available, total=2 * available)
+    )
+    assert resources.memory_limit() == int(resources.MEMORY_SHARE * available)
+    with pytest.raises(ScenarioError, match=r"^t: needs about 9.00 GiB of memory, more than the limit of 8.00 GiB"):
+        resources.check_memory("t", 9 * 2**30)
+    resources.check_memory("t", 7 * 2**30)  # fits
+
+
+def test_an_unknown_memory_size_is_stated_not_assumed(monkeypatch) -> None:
+    import psutil
+
+    def broken():
+        raise OSError("/proc/meminfo: permission denied")
+
+    monkeypatch.delenv("SPINAXIS_MEMORY_LIMIT", raising=False)
+    monkeypatch.setattr(psutil, "virtual_memory", broken)
+    with pytest.warns(ResourceCheckWarning) as caught:
+        resources.check_memory("time.steps", 100 * 2**40)  # not refused: there is no limit to compare with
+    (message,) = [str(w.message) for w in caught]
+    assert message.startswith("time.steps: needs about 100.00 TiB of memory, not checked against a limit")
+    assert "available memory is unknown" in message and "permission denied" in message
+    assert "SPINAXIS_MEMORY_LIMIT" in message
+    with pytest.warns(ResourceCheckWarning, match="no memory limit is applied"):
+        assert resources.memory_limit() is None
+    # A limit that is set is used without asking psutil.
+    monkeypatch.setenv("SPINAXIS_MEMORY_LIMIT", "1M")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ScenarioError, match=r"time\.steps: needs about 2.00 MiB of memory, more than the limit"):
+            resources.check_memory("time.steps", 2 * 2**20)
+
+
+def test_an_unreadable_disk_is_stated_not_assumed(tmp_path, monkeypatch) -> None:
+    def broken(folder):
+        raise PermissionError(13, "Permission denied", str(folder))
+
+    monkeypatch.setattr(resources.shutil, "disk_usage", broken)
+    with pytest.warns(ResourceCheckWarning, match=r"^time\.steps: the output out\.csv would take about 1.00 GiB") as w:
+        resources.check_disk("time.steps", 2**30, tmp_path / "out.csv")
+    assert str(tmp_path) in str(w[0].message) and "Permission denied" in str(w[0].message)
+
+
+def test_a_file_beyond_the_free_disk_is_refused(tmp_path) -> None:
+    free = resources.shutil.disk_usage(tmp_path).free
+    with pytest.raises(ScenarioError, match=r"^time\.steps: the output big\.csv would take about .* free in "):
+        resources.check_disk("time.steps", 2 * free + 2**40, tmp_path / "big.csv")
+    resources.check_disk("time.steps", 1, tmp_path / "small.csv")
 
 
 def test_cli_refuses_in_one_line_and_writes_nothing(tmp_path) -> None:

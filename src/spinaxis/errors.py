@@ -16,6 +16,7 @@ __all__ = [
     "InputFileError",
     "UnstableSpinWarning",
     "ValidityWarning",
+    "ResourceCheckWarning",
 ]
 
 
@@ -141,3 +142,12 @@ class ValidityWarning(UserWarning):
     def __init__(self, message: str, quantities: tuple[str, ...] = ()) -> None:
         super().__init__(message)
         self.quantities = tuple(quantities)
+
+
+class ResourceCheckWarning(UserWarning):
+    """A memory or disk check of :mod:`spinaxis.resources` could not be made.
+
+    The machine would not say how much memory is available or how much
+    space is free; the message names the input, its estimate and what could
+    not be read, and the run goes on unchecked (no size is assumed).
+    """

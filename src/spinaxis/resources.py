@@ -4,18 +4,27 @@ A grid of ``time.steps`` samples, a Monte Carlo of ``--cases`` cases or a
 long telemetry file needs memory in proportion; asking for more than the
 machine has must end in one line that names the field, the estimate and the
 limit, not in an allocation error deep inside numpy.  The limit is a share
-(:data:`MEMORY_SHARE`) of the memory available when the run starts, or the
-``SPINAXIS_MEMORY_LIMIT`` environment variable (bytes, or with a ``K``,
-``M``, ``G`` or ``T`` suffix) when that is set.
+(:data:`MEMORY_SHARE`) of the memory available when the run starts
+(``psutil.virtual_memory().available``), or the ``SPINAXIS_MEMORY_LIMIT``
+environment variable when that is set: bytes, or a size such as ``2G``
+(a bare ``K``, ``M``, ``G`` or ``T`` is binary, ``2G`` = 2 GiB; other units
+as :func:`dask.utils.parse_bytes` reads them, ``500MB`` = 5e8 bytes).
+Sizes in messages are written by :func:`dask.utils.format_bytes`.
+
+When the machine will not say how much memory is available or free on a
+disk, the check is not made and a :class:`~spinaxis.errors.ResourceCheckWarning`
+says what could not be read: no size is assumed.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import shutil
+import warnings
 from pathlib import Path
 
-from .errors import ScenarioError
+from .errors import ResourceCheckWarning, ScenarioError
 
 __all__ = [
     "BYTES_PER_SAMPLE",
@@ -24,8 +33,8 @@ __all__ = [
     "available_memory",
     "check_disk",
     "check_memory",
-    "format_bytes",
     "memory_limit",
+    "parse_size",
 ]
 
 #: Share of the available memory one run may plan to use.
@@ -39,77 +48,107 @@ BYTES_PER_SAMPLE = 1024
 #: Disk a trajectory CSV row takes (13 numbers at ``repr`` precision), bytes.
 CSV_BYTES_PER_SAMPLE = 13 * 24
 
-_SUFFIXES = {"": 1, "K": 2**10, "M": 2**20, "G": 2**30, "T": 2**40}
+#: A number with a bare binary suffix letter (``2G``, ``1.5 m``).
+_BARE_SUFFIX = re.compile(r"^\s*([0-9.]+(?:[eE][+-]?[0-9]+)?)\s*([KMGT])\s*$", re.IGNORECASE)
 
 
-def format_bytes(n: float) -> str:
-    """``n`` bytes in binary units (``"745 GiB"``).
+def _format(n: float) -> str:
+    """``n`` bytes as :func:`dask.utils.format_bytes` writes them (``"4.88 MiB"``)."""
+    from dask.utils import format_bytes  # dask is imported only when a message is written
+
+    return format_bytes(int(n))
+
+
+def parse_size(text: str) -> int:
+    """A size in bytes, from text such as ``2G``, ``500MiB`` or ``1e9``.
 
     Parameters
     ----------
-    n : float
-        Bytes.
-
-    Returns
-    -------
-    str
-
-    Examples
-    --------
-    >>> format_bytes(800e9)
-    '745 GiB'
-    """
-    for unit, size in (("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
-        if n >= size:
-            return f"{n / size:.3g} {unit}"
-    return f"{n:.0f} B"
-
-
-def available_memory() -> int:
-    """Memory available to a new allocation, bytes (``MemAvailable``, else the physical memory).
+    text : str
+        A number of bytes, with an optional unit: a bare ``K``, ``M``,
+        ``G`` or ``T`` is binary (``1M`` = 2**20 bytes); ``KiB``,
+        ``MiB``... binary and ``kB``, ``MB``... decimal, as
+        :func:`dask.utils.parse_bytes` reads them.
 
     Returns
     -------
     int
+        Bytes (> 0).
+
+    Raises
+    ------
+    ValueError
+        If the text is not a positive size.
+
+    Examples
+    --------
+    >>> parse_size("1M"), parse_size("1MB"), parse_size("2 GiB")
+    (1048576, 1000000, 2147483648)
     """
+    from dask.utils import parse_bytes
+
+    bare = _BARE_SUFFIX.match(text)
     try:
-        with open("/proc/meminfo", encoding="ascii") as handle:
-            for line in handle:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    try:
-        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
-    except (AttributeError, OSError, ValueError):
-        return 2**34  # 16 GiB when the platform cannot say
+        value = parse_bytes(f"{bare[1]}{bare[2].upper()}iB" if bare else text)
+    except ValueError:
+        value = -1
+    if not value > 0:
+        raise ValueError(f"not a size: {text!r}")
+    return int(value)
 
 
-def memory_limit() -> int:
+def available_memory() -> int:
+    """Memory available to a new allocation, bytes (``psutil.virtual_memory().available``).
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    OSError, RuntimeError, psutil.Error
+        If psutil cannot read it on this machine.
+    """
+    import psutil
+
+    return int(psutil.virtual_memory().available)
+
+
+def memory_limit() -> int | None:
     """The memory one run may plan to use, bytes.
 
     Returns
     -------
-    int
+    int or None
         ``SPINAXIS_MEMORY_LIMIT`` when set, else :data:`MEMORY_SHARE` of
-        :func:`available_memory`.
+        :func:`available_memory`; None when that cannot be read (with a
+        :class:`~spinaxis.errors.ResourceCheckWarning` saying why).
 
     Raises
     ------
     ScenarioError
         If ``SPINAXIS_MEMORY_LIMIT`` is not a size.
     """
-    text = os.environ.get("SPINAXIS_MEMORY_LIMIT", "").strip().upper().removesuffix("B").removesuffix("I")
-    if not text:
-        return int(MEMORY_SHARE * available_memory())
-    suffix = text[-1] if text[-1] in _SUFFIXES else ""
+    limit, reason = _memory_limit()
+    if limit is None:
+        warnings.warn(f"{reason}; no memory limit is applied", ResourceCheckWarning, stacklevel=2)
+    return limit
+
+
+def _memory_limit() -> tuple[int | None, str]:
+    """The limit in bytes and "", or None and what could not be read."""
+    text = os.environ.get("SPINAXIS_MEMORY_LIMIT", "").strip()
+    if text:
+        try:
+            return parse_size(text), ""
+        except ValueError:
+            raise ScenarioError("SPINAXIS_MEMORY_LIMIT", f"must be a size such as 2G or 500M, got {text!r}") from None
+    import psutil
+
     try:
-        value = float(text[: len(text) - len(suffix)])
-    except ValueError:
-        value = -1.0
-    if not value > 0:
-        raise ScenarioError("SPINAXIS_MEMORY_LIMIT", f"must be a size such as 2G or 500M, got {text!r}")
-    return int(value * _SUFFIXES[suffix])
+        return int(MEMORY_SHARE * available_memory()), ""
+    except (OSError, RuntimeError, psutil.Error) as exc:
+        return None, f"the available memory is unknown (psutil.virtual_memory() failed: {type(exc).__name__}: {exc})"
 
 
 def check_memory(field: str, needed: float, *, hint: str = "") -> None:
@@ -128,12 +167,27 @@ def check_memory(field: str, needed: float, *, hint: str = "") -> None:
     ------
     ScenarioError
         Naming ``field``, the estimate and the limit.
+
+    Warns
+    -----
+    ResourceCheckWarning
+        When the available memory cannot be read and no
+        ``SPINAXIS_MEMORY_LIMIT`` is set: naming ``field``, the estimate and
+        what could not be read; the run is not checked against a limit.
     """
-    limit = memory_limit()
+    limit, reason = _memory_limit()
+    if limit is None:
+        warnings.warn(
+            f"{field}: needs about {_format(needed)} of memory, not checked against a limit: {reason}; "
+            "set SPINAXIS_MEMORY_LIMIT to set one",
+            ResourceCheckWarning,
+            stacklevel=2,
+        )
+        return
     if needed > limit:
         raise ScenarioError(
             field,
-            f"needs about {format_bytes(needed)} of memory, more than the limit of {format_bytes(limit)} "
+            f"needs about {_format(needed)} of memory, more than the limit of {_format(limit)} "
             f"({MEMORY_SHARE:.0%} of the available memory, or SPINAXIS_MEMORY_LIMIT)" + (f"; {hint}" if hint else ""),
         )
 
@@ -154,15 +208,31 @@ def check_disk(field: str, needed: float, path: str | os.PathLike[str]) -> None:
     ------
     ScenarioError
         Naming ``field``, the estimate and the free space.
+
+    Warns
+    -----
+    ResourceCheckWarning
+        When the free space of an existing folder cannot be read: naming
+        ``field``, the estimate and the folder; the size is not checked.
+        (A folder that does not exist is left to the writer, which names the
+        file.)
     """
     folder = Path(path).resolve().parent
     try:
         free = shutil.disk_usage(folder).free
-    except OSError:
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        warnings.warn(
+            f"{field}: the output {Path(path).name} would take about {_format(needed)}, not checked against "
+            f"the free space: the free space in {folder} is unknown ({exc})",
+            ResourceCheckWarning,
+            stacklevel=2,
+        )
         return
     if needed > free:
         raise ScenarioError(
             field,
-            f"the output {Path(path).name} would take about {format_bytes(needed)}, more than the "
-            f"{format_bytes(free)} free in {folder}",
+            f"the output {Path(path).name} would take about {_format(needed)}, more than the "
+            f"{_format(free)} free in {folder}",
         )
