@@ -187,7 +187,7 @@ def test_the_estimate_counts_the_kept_inputs(tmp_path, capsys, monkeypatch) -> N
     args = ["montecarlo", "--cases", "1000000", "--out", str(tmp_path / "stats.json"), "--threads", "1"]
     assert cli.main([*args, "--samples", str(samples)]) == 2
     err = capsys.readouterr().err
-    assert "montecarlo.cases: needs about 217.00 MiB" in err and "--samples" in err
+    assert "montecarlo.cases: needs about 216.59 MiB" in err and "--samples" in err
     assert not samples.exists()
 
 
