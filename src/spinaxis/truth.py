@@ -68,8 +68,10 @@ SOLVER_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 UNWRAP_MAX_ROTATION = 0.5
 
 #: Relative tolerance on times when checking that a schedule is contiguous and
-#: that output times lie inside it.
-TIME_RTOL = 1e-12
+#: that output times lie inside it.  Tighter than :data:`spinaxis.model.TIME_RTOL`
+#: (which decides when two given instants are the same): the integrator's segment
+#: edges are compared with the schedule's own numbers, not with user input.
+EDGE_RTOL = 1e-12
 
 
 # ---------------------------------------------------------------------------
@@ -392,7 +394,7 @@ def _as_body(body):
 def _as_schedule(schedule):
     """Validate a schedule; return a list of ``(t_start, t_end, load tuple)``.
 
-    Segments must be contiguous (to a relative ``TIME_RTOL``); each segment's
+    Segments must be contiguous (to a relative ``EDGE_RTOL``); each segment's
     start is snapped to the previous segment's end so the chain is exact.
     """
     if isinstance(schedule, (str, bytes)) or not isinstance(schedule, Sequence):
@@ -417,7 +419,7 @@ def _as_schedule(schedule):
         if segments:
             previous_end = segments[-1][1]
             scale = max(abs(previous_end), abs(t_start), 1.0)
-            if abs(t_start - previous_end) > TIME_RTOL * scale:
+            if abs(t_start - previous_end) > EDGE_RTOL * scale:
                 raise ModelError(
                     f"schedule[{k}]: t_start ({t_start}) must equal the previous "
                     f"segment's t_end ({previous_end}); segments must be contiguous"
@@ -441,7 +443,7 @@ def _as_times(name, t_eval, t_start, t_end):
         raise ModelError(f"{name}: must be finite")
     if np.any(np.diff(times) < 0):
         raise ModelError(f"{name}: must be sorted in increasing order")
-    tol = TIME_RTOL * max(abs(t_start), abs(t_end), 1.0)
+    tol = EDGE_RTOL * max(abs(t_start), abs(t_end), 1.0)
     if times[0] < t_start - tol or times[-1] > t_end + tol:
         raise ModelError(f"{name}: must lie within the schedule [{t_start}, {t_end}] s, got [{times[0]}, {times[-1]}]")
     return np.clip(times, t_start, t_end)
@@ -512,7 +514,7 @@ def _pieces(segments, burn):
     cuts = [float(t) for t in np.asarray(burn.times, dtype=float)]
     out = []
     for t_start, t_end, load in segments:
-        inner = [t for t in cuts if t_start < t < t_end and min(t - t_start, t_end - t) > TIME_RTOL * max(1.0, t_end)]
+        inner = [t for t in cuts if t_start < t < t_end and min(t - t_start, t_end - t) > EDGE_RTOL * max(1.0, t_end)]
         edges = [t_start, *inner, t_end]
         out.extend((a, b, load) for a, b in zip(edges[:-1], edges[1:]))
     return out

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ModelError
-from ..model import TIME_RTOL
+from ..model import time_tolerance
 from ..quantities import States
 from .forced import Coefficients, coefficients
 from .sampler import BLOCK, IntervalSampler, assemble
@@ -98,7 +98,7 @@ def intervals(schedule, burn, *, subdivide=1):
             raise ModelError("one thrust table is needed here (no per-case burn times)")
         for t0, t1 in zip(table[:-1], table[1:]):
             cuts.update(t0 + (t1 - t0) * k / subdivide for k in range(subdivide + 1))
-    tol = TIME_RTOL * max(1.0, abs(end))
+    tol = time_tolerance(end)
     points = sorted(t for t in cuts if start - tol <= t <= end + tol)
     edges = [start]
     for t in points:
@@ -195,7 +195,7 @@ def _case_intervals(schedule, burn, subdivide):
     edges = np.sort(np.clip(np.stack(cuts), start, end), axis=0)
     starts = np.array([seg[0] for seg in schedule])
     loads = np.array([seg[2] for seg in schedule], dtype=float)
-    tol = TIME_RTOL * max(1.0, abs(end))
+    tol = time_tolerance(end)
     out = []
     for a, b in zip(edges[:-1], edges[1:]):
         if not np.any(b - a > tol):
@@ -224,7 +224,7 @@ def _coasting(burn, load, a, b, schedule) -> bool:
     """
     if burn is None or not np.all(np.asarray(load[2]) == 0.0):
         return False
-    tol = TIME_RTOL * max(1.0, abs(float(schedule[-1][1])))
+    tol = time_tolerance(float(schedule[-1][1]))
     a, b = np.asarray(a), np.asarray(b)
     return bool(np.all((a >= np.asarray(burn.times)[-1] - tol) | (b - a <= tol)))
 
