@@ -25,11 +25,14 @@ demo: $(STAMP)
 
 # The linter and the formatter check first, so a lint error fails CI; then
 # pytest's own exit status decides: failures (1) and "no tests collected" (5)
-# are both errors.
+# are both errors. The tests run on every core (pytest-xdist); tests that
+# share an expensive fixture carry one xdist_group, so --dist loadgroup
+# keeps them on one worker and the fixture is built once. The 15 slowest
+# are listed, so the next slow test is seen when it arrives.
 test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist loadgroup --durations=15
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

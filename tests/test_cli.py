@@ -9,21 +9,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from clirun import run_cli
 
 from spinaxis.cli import COMMANDS
 from spinaxis.quantities import CSV_COLUMNS
 from spinaxis.scenario import CONSTANT_MASS_TOML, DEFAULT_SCENARIO_TOML
 from spinaxis.trajectory import Trajectory
-
-
-def run_cli(*args: str, cwd: Path | None = None, timeout: float = 300.0) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "spinaxis", *args],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        timeout=timeout,
-    )
 
 
 def assert_one_line_error(result: subprocess.CompletedProcess, *fragments: str) -> None:
@@ -165,9 +156,8 @@ def test_intervals_flag_reaches_the_burn_predictor(tmp_path) -> None:
     assert result.returncode == 2 and "--intervals" in result.stderr and "Traceback" not in result.stderr
 
 
-def test_demo_writes_outputs(tmp_path) -> None:
-    out = tmp_path / "demo"
-    result = run_cli("demo", "--out", str(out))
+def test_demo_writes_outputs(demo) -> None:
+    out, result = demo
     assert result.returncode == 0, result.stderr
     for name in ("traj_analytic.csv", "traj_numeric.csv", "summary.json"):
         assert (out / name).is_file(), name

@@ -84,38 +84,33 @@ def _truth_metrics(scenario, result, body5):
     return metrics_from_state(states[0], states[-1], body5)
 
 
-@pytest.fixture(scope="module")
-def default_result():
-    return optimise(example_scenario("constant-mass"))
-
-
 # -- the default scenario -------------------------------------------------------
 
 
-def test_default_scenario_meets_the_tolerances_on_the_truth_model(default_result):
+def test_default_scenario_meets_the_tolerances_on_the_truth_model(constant_mass_design):
     scenario = example_scenario("constant-mass")
-    summary = default_result.summary
+    summary = constant_mass_design.summary
     assert SUMMARY_KEYS <= set(summary)
     assert summary["solver"] == "ipopt" and summary["status"] == "Solve_Succeeded"
     tolerances = {"coning": 1e-5, "drift": 1e-3, "pointing": 1e-4}
-    verified = _truth_metrics(scenario, default_result, scenario.body.as_tuple())
+    verified = _truth_metrics(scenario, constant_mass_design, scenario.body.as_tuple())
     for name, tol in tolerances.items():
         assert summary["predicted"][name] <= tol
         assert verified[name] <= tol
         assert summary["verified"][name] == pytest.approx(float(verified[name]), rel=1e-6)
 
 
-def test_predicted_metrics_are_the_numpy_closed_form_of_the_profile(default_result):
+def test_predicted_metrics_are_the_numpy_closed_form_of_the_profile(constant_mass_design):
     scenario = example_scenario("constant-mass")
-    schedule = overlay(scenario.schedule().kernel(), default_result.profile)
+    schedule = overlay(scenario.schedule().kernel(), constant_mass_design.profile)
     final = analytic.final_state(scenario.initial.as_tuple(), scenario.body.as_tuple(), schedule)
     expected = metrics_from_state(scenario.initial.as_tuple(), final, scenario.body.as_tuple())
-    for name, value in default_result.summary["predicted"].items():
+    for name, value in constant_mass_design.summary["predicted"].items():
         assert value == pytest.approx(float(expected[name]), rel=1e-9, abs=1e-15)
 
 
-def test_typed_result_holds_the_summary_figures(default_result):
-    result = default_result
+def test_typed_result_holds_the_summary_figures(constant_mass_design):
+    result = constant_mass_design
     summary = result.summary
     assert list(summary) == SUMMARY_ORDER and result.to_dict() == summary
     for name in METRIC_NAMES:
@@ -134,34 +129,34 @@ def test_typed_result_holds_the_summary_figures(default_result):
     assert result.corners == [] and "robust" not in summary
 
 
-def test_default_scenario_reduces_coning_1000x_and_drift_100x(default_result):
-    summary = default_result.summary
+def test_default_scenario_reduces_coning_1000x_and_drift_100x(constant_mass_design):
+    summary = constant_mass_design.summary
     assert summary["uncontrolled"]["coning"] / summary["verified"]["coning"] >= 1000.0
     assert summary["uncontrolled"]["drift"] / summary["verified"]["drift"] >= 100.0
 
 
-def test_profile_respects_the_torque_bounds_and_tiles_the_horizon(default_result):
-    profile = default_result.profile
+def test_profile_respects_the_torque_bounds_and_tiles_the_horizon(constant_mass_design):
+    profile = constant_mass_design.profile
     assert profile.shape == (40, 4)
     assert np.all(np.abs(profile[:, 2:]) <= 50.0)
     assert profile[0, 0] == 0.0 and profile[-1, 1] == pytest.approx(60.0)
     np.testing.assert_array_equal(profile[1:, 0], profile[:-1, 1])
 
 
-def test_qp_path_reaches_the_ipopt_optimum(default_result):
+def test_qp_path_reaches_the_ipopt_optimum(constant_mass_design):
     qp = optimise(example_scenario("constant-mass"), verify=False, solver="qp")
     assert qp.summary["solver"].startswith("qp")
     assert qp.summary["iterations"] <= 10  # QP solves
-    assert qp.summary["cost"] == pytest.approx(default_result.summary["cost"], rel=1e-6)
-    np.testing.assert_allclose(qp.profile[:, 2:], default_result.profile[:, 2:], atol=1e-4)
+    assert qp.summary["cost"] == pytest.approx(constant_mass_design.summary["cost"], rel=1e-6)
+    np.testing.assert_allclose(qp.profile[:, 2:], constant_mass_design.profile[:, 2:], atol=1e-4)
 
 
-def test_warm_start_reaches_the_same_optimum_in_fewer_iterations(default_result):
-    again = optimise(example_scenario("constant-mass"), verify=False, warm_start=default_result)
-    assert again.summary["iterations"] < default_result.summary["iterations"]
-    assert again.summary["cost"] == pytest.approx(default_result.summary["cost"], rel=1e-7)
-    from_rows = optimise(example_scenario("constant-mass"), verify=False, warm_start=default_result.profile)
-    assert from_rows.summary["cost"] == pytest.approx(default_result.summary["cost"], rel=1e-7)
+def test_warm_start_reaches_the_same_optimum_in_fewer_iterations(constant_mass_design):
+    again = optimise(example_scenario("constant-mass"), verify=False, warm_start=constant_mass_design)
+    assert again.summary["iterations"] < constant_mass_design.summary["iterations"]
+    assert again.summary["cost"] == pytest.approx(constant_mass_design.summary["cost"], rel=1e-7)
+    from_rows = optimise(example_scenario("constant-mass"), verify=False, warm_start=constant_mass_design.profile)
+    assert from_rows.summary["cost"] == pytest.approx(constant_mass_design.summary["cost"], rel=1e-7)
 
 
 # -- the multiple-shooting baseline --------------------------------------------
@@ -217,20 +212,20 @@ def test_pulse_mode_meets_coning_and_drift():
     assert uncontrolled["coning"] / verified["coning"] >= 1000.0
 
 
-def test_fuel_cost_uses_less_fuel_than_the_effort_design(default_result):
+def test_fuel_cost_uses_less_fuel_than_the_effort_design(constant_mass_design):
     fuel = optimise(example_scenario("constant-mass"), verify=False, cost="fuel")
     assert fuel.summary["cost_unit"] == "N m s"
     assert fuel.summary["cost"] == pytest.approx(fuel.summary["impulse"], rel=1e-12)
-    assert fuel.summary["cost"] < default_result.summary["impulse"]
+    assert fuel.summary["cost"] < constant_mass_design.summary["impulse"]
     for name, tol in {"coning": 1e-5, "drift": 1e-3, "pointing": 1e-4}.items():
         assert fuel.summary["predicted"][name] <= tol
 
 
-def test_impulse_budget_is_respected(default_result):
-    budget = 0.9 * default_result.summary["impulse"]
+def test_impulse_budget_is_respected(constant_mass_design):
+    budget = 0.9 * constant_mass_design.summary["impulse"]
     result = optimise(example_scenario("constant-mass"), verify=False, impulse_budget=budget)
     assert result.summary["impulse"] <= budget * (1 + 1e-6)
-    assert result.summary["cost"] >= default_result.summary["cost"]
+    assert result.summary["cost"] >= constant_mass_design.summary["cost"]
     qp = optimise(example_scenario("constant-mass"), verify=False, impulse_budget=budget, solver="qp")
     assert qp.summary["impulse"] <= budget * (1 + 1e-9)
     assert qp.summary["cost"] == pytest.approx(result.summary["cost"], rel=1e-5)
@@ -317,15 +312,15 @@ def test_truth_model_corrections_fix_a_model_error(monkeypatch):
 # -- files -----------------------------------------------------------------------
 
 
-def test_profile_and_summary_files(tmp_path, default_result):
-    csv_path, json_path = write_result(default_result, tmp_path / "profile.csv", tmp_path / "s.json")
+def test_profile_and_summary_files(tmp_path, constant_mass_design):
+    csv_path, json_path = write_result(constant_mass_design, tmp_path / "profile.csv", tmp_path / "s.json")
     with open(csv_path, encoding="utf-8") as handle:
         assert handle.readline().strip() == ",".join(PROFILE_COLUMNS)
-    np.testing.assert_array_equal(read_warm_start(csv_path), default_result.profile)
+    np.testing.assert_array_equal(read_warm_start(csv_path), constant_mass_design.profile)
     summary = json.loads(open(json_path, encoding="utf-8").read())
     assert SUMMARY_KEYS <= set(summary) and list(summary) == SUMMARY_ORDER
     assert set(summary["verified"]) == {"coning", "nutation", "pointing", "drift", "vpe"}
-    assert summary["verified"] == default_result.verified.to_dict()
+    assert summary["verified"] == constant_mass_design.verified.to_dict()
 
 
 def test_a_warm_start_file_with_a_gap_is_refused(tmp_path):

@@ -23,7 +23,6 @@ from spinaxis.cli import main
 from spinaxis.controllers import OptimisationError, design_problem, optimise
 from spinaxis.controllers.design.cli import format_report
 from spinaxis.controllers.design.decisions import segment_profile
-from spinaxis.controllers.design.demo import step as demo_step
 from spinaxis.controllers.design.predictors import (
     _burning_condensed_map,
     _condensed_map,
@@ -55,11 +54,6 @@ def _truth_metrics(scenario, profile, *, stretch=0.0, end=None):
     now = burn.at(end)
     body = (*(float(d) for d in now.inertia), scenario.body.lam, float(now.mass))
     return metrics_from_state(states[0], states[-1], body)
-
-
-@pytest.fixture(scope="module")
-def burn_result():
-    return optimise(default_scenario())
 
 
 @pytest.fixture(scope="module")
@@ -138,13 +132,13 @@ def test_time_varying_linear_model_is_the_frozen_linear_model_at_each_instant():
 # -- acceptance on the burning default -------------------------------------------
 
 
-def test_burn_design_meets_the_tolerances_on_the_burning_truth(burn_result):
+def test_burn_design_meets_the_tolerances_on_the_burning_truth(default_design):
     scenario = default_scenario()
-    verified = _truth_metrics(scenario, burn_result.profile)
+    verified = _truth_metrics(scenario, default_design.profile)
     for name, tol in TOLERANCES.items():
         assert verified[name] <= tol, name
-        assert burn_result.summary["verified"][name] == pytest.approx(float(verified[name]), rel=1e-6)
-    summary = burn_result.summary
+        assert default_design.summary["verified"][name] == pytest.approx(float(verified[name]), rel=1e-6)
+    summary = default_design.summary
     assert summary["burn"]["burnout_s"] == 60.0 and summary["burn"]["propellant_kg"] == pytest.approx(246.84, 1e-4)
     assert "on the burn" in format_report(summary).splitlines()[0]
     assert summary["uncontrolled"]["coning"] / summary["verified"]["coning"] >= 100.0
@@ -172,16 +166,19 @@ def test_constant_mass_design_misses_on_the_burning_truth():
     assert metrics.drift == pytest.approx(float(flown["drift"]), rel=1e-6)
 
 
-def test_demo_step_designs_on_the_burn(tmp_path):
-    out = demo_step(tmp_path, default_scenario())
-    assert "on the burn" in out["report"].splitlines()[0]
-    assert out["summary"]["verified"]["coning"] <= TOLERANCES["coning"]
+def test_demo_step_designs_on_the_burn(demo):
+    out, result = demo
+    assert result.returncode == 0, result.stderr
+    report = result.stdout.split("[optimiser]", 1)[1].split("\n[", 1)[0]
+    assert "on the burn" in report.strip().splitlines()[0]
+    summary = json.loads((out / "optimiser_summary.json").read_text())
+    assert summary["verified"]["coning"] <= TOLERANCES["coning"]
     names = ("optimiser_profile.csv", "optimiser_coning.png", "optimiser_burn_coning.png", "optimiser_burn_corners.png")
-    assert all((tmp_path / name).exists() for name in names)
+    assert all((out / name).exists() for name in names)
     # The three designs on the burning truth: the constant-mass one misses
     # everywhere, the burn-aware one meets at the nominal burn only, the
     # robust one at every burn-time corner.
-    burn = out["burn"]
+    burn = json.loads((out / "optimiser_burn.json").read_text())
     worst = {name: max(m["coning"] for m in cases) for name, cases in burn["metrics"].items()}
     nominal = {name: cases[0] for name, cases in burn["metrics"].items()}
     assert nominal["constant-mass design"]["coning"] > 100 * TOLERANCES["coning"]
@@ -191,8 +188,8 @@ def test_demo_step_designs_on_the_burn(tmp_path):
     assert worst["robust design"] <= TOLERANCES["coning"]
     assert max(m["drift"] for m in burn["metrics"]["robust design"]) <= TOLERANCES["drift"]
     assert burn["effort"]["robust design"] > burn["effort"]["burn-aware design"]
-    assert "misses" in out["report"] and "meets" in out["report"]
-    assert json.loads((tmp_path / "optimiser_burn.json").read_text())["labels"] == burn["labels"]
+    assert "misses" in report and "meets" in report
+    assert len(burn["labels"]) == len(burn["metrics"]["robust design"])
 
 
 # -- settings and refusals -------------------------------------------------------
@@ -288,7 +285,7 @@ def test_trade_points_that_miss_name_the_tolerance_and_its_best_value(trade):
         assert getattr(point, first.tolerance) <= point.tolerances[first.tolerance]
 
 
-def test_robust_design_costs_more_than_the_nominal_one(trade, burn_result):
+def test_robust_design_costs_more_than_the_nominal_one(trade, default_design):
     point = next(p for p in trade if p.dispersion == 0.01)
     result = point.result
     assert point.met and result.nominal_cost == pytest.approx(optimise(default_scenario(), verify=False).cost, rel=1e-6)
@@ -299,7 +296,7 @@ def test_robust_design_costs_more_than_the_nominal_one(trade, burn_result):
     assert [c["burn_time"] for c in cases] == pytest.approx([0.0, -0.03, -0.03, 0.03])
     assert [c["time"] for c in cases] == pytest.approx([60.0, 60.0, 58.2, 61.8])
     # The nominal design misses at the burn-time corners.
-    nominal = evaluate_profile(result.problem, burn_result.profile)
+    nominal = evaluate_profile(result.problem, default_design.profile)
     assert max(m.coning for m in nominal) > TOLERANCES["coning"]
 
 
@@ -310,13 +307,13 @@ def test_an_infeasible_burn_time_design_names_the_tolerance():
     assert "best achievable coning" in str(info.value)
 
 
-def test_the_design_carries_the_small_angle_estimate_of_its_run(burn_result):
+def test_the_design_carries_the_small_angle_estimate_of_its_run(default_design):
     """The guard on the designed run: within the domain on the default burn
     (a few 1e-4 of the attitude's motion), recorded in the summary."""
-    v = burn_result.validity
+    v = default_design.validity
     assert v is not None and not v.quantities()
     assert 1e-5 < v.attitude < 1e-2
-    assert burn_result.summary["validity"]["flagged"] == []
+    assert default_design.summary["validity"]["flagged"] == []
 
 
 def test_a_design_outside_the_domain_warns_naming_the_quantity():

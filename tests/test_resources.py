@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import os
 import stat
-import subprocess
-import sys
 import types
 import warnings
 
 import numpy as np
 import pytest
+from clirun import run_cli
 
 import spinaxis
 from spinaxis import resources
@@ -24,17 +23,6 @@ def _scenario(tmp_path, steps):
     path = tmp_path / "s.toml"
     path.write_text(CONSTANT_MASS_TOML.replace("steps = 2001", f"steps = {steps}"))
     return path
-
-
-def _cli(*args, cwd, env=None):
-    return subprocess.run(
-        [sys.executable, "-m", "spinaxis", *args],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        timeout=300,
-        env={**os.environ, **(env or {})},
-    )
 
 
 def test_a_grid_beyond_memory_is_refused_naming_time_steps(tmp_path) -> None:
@@ -121,11 +109,11 @@ def test_a_file_beyond_the_free_disk_is_refused(tmp_path) -> None:
 
 def test_cli_refuses_in_one_line_and_writes_nothing(tmp_path) -> None:
     _scenario(tmp_path, 100_000_000_000)
-    result = _cli("simulate", "s.toml", "--out", "huge.csv", cwd=tmp_path)
+    result = run_cli("simulate", "s.toml", "--out", "huge.csv", cwd=tmp_path)
     assert result.returncode == 2, result.stderr
     assert result.stderr.count("\n") == 1 and "time.steps" in result.stderr and "Traceback" not in result.stderr
     _scenario(tmp_path, 5000)
-    result = _cli("simulate", "s.toml", "--out", "a.csv", cwd=tmp_path, env={"SPINAXIS_MEMORY_LIMIT": "1M"})
+    result = run_cli("simulate", "s.toml", "--out", "a.csv", cwd=tmp_path, env={"SPINAXIS_MEMORY_LIMIT": "1M"})
     assert result.returncode == 2 and "time.steps" in result.stderr and "MiB" in result.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
 
@@ -152,7 +140,7 @@ def test_simulate_chunks_checks_its_arguments() -> None:
 
 def test_a_long_grid_streams_to_csv(tmp_path) -> None:
     _scenario(tmp_path, 120_001)
-    result = _cli("simulate", "s.toml", "--out", "long.csv", "--quiet", cwd=tmp_path)
+    result = run_cli("simulate", "s.toml", "--out", "long.csv", "--quiet", cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     data = np.loadtxt(tmp_path / "long.csv", delimiter=",", skiprows=1)
     assert data.shape == (120_001, 13)

@@ -10,12 +10,11 @@ passes 1 % of its motion.
 from __future__ import annotations
 
 import dataclasses
-import subprocess
-import sys
 import warnings
 
 import numpy as np
 import pytest
+from clirun import run_cli
 
 import spinaxis
 from spinaxis import analytic, truth, validity
@@ -162,22 +161,16 @@ def test_a_tilt_beyond_the_limit_is_refused(model) -> None:
         spinaxis.simulate(scenario, model=model)
 
 
-def _cli(*args, cwd):
-    return subprocess.run(
-        [sys.executable, "-m", "spinaxis", *args], capture_output=True, text=True, cwd=cwd, timeout=300
-    )
-
-
 def test_cli_warns_in_one_line_and_refuses_a_large_tilt(tmp_path) -> None:
     text = spinaxis.scenario.CONSTANT_MASS_TOML
     (tmp_path / "spin0.toml").write_text(text.replace("[0.01, 0.005, 6.2832]", "[0.01, 0.005, 0.0]"))
     (tmp_path / "tilt.toml").write_text(text.replace("angles = [0.0, 0.0, 0.0]", "angles = [1.6, 0.0, 0.0]"))
-    flagged = _cli("simulate", "spin0.toml", "--out", "a.csv", cwd=tmp_path)
+    flagged = run_cli("simulate", "spin0.toml", "--out", "a.csv", cwd=tmp_path)
     assert flagged.returncode == 0, flagged.stderr
     warning_lines = [line for line in flagged.stderr.splitlines() if line.startswith("spinaxis: warning:")]
     assert len(warning_lines) == 1 and "--model numeric" in warning_lines[0]
     assert "Traceback" not in flagged.stderr
-    refused = _cli("simulate", "tilt.toml", "--out", "b.csv", cwd=tmp_path)
+    refused = run_cli("simulate", "tilt.toml", "--out", "b.csv", cwd=tmp_path)
     assert refused.returncode == 2
     assert refused.stderr.strip().splitlines() == [refused.stderr.strip()]
     assert "initial.psi" in refused.stderr and not (tmp_path / "b.csv").exists()
