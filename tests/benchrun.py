@@ -1,12 +1,16 @@
 """Run a benchmark script's ``--quick`` smoke run, for the benchmark tests.
 
 Shared by ``tests/test_*_bench.py`` and ``tests/test_benchmarks_smoke.py``:
-each checks what the JSON holds, not how fast the machine was.
+each checks what the JSON holds, not how fast the machine was.  Each test
+module runs its script once, in a module-scoped fixture, and marks its tests
+with one ``xdist_group``, so that under ``pytest -n auto --dist loadgroup``
+they run on one worker and the script still runs once.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -15,6 +19,12 @@ __all__ = ["BENCHMARKS", "quick_run"]
 
 #: The folder of the benchmark scripts.
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+
+#: Environment of the smoke runs: one OpenBLAS thread.  The suite runs one
+#: worker per CPU, and OpenBLAS threads on a busy machine wait on each other:
+#: there ``scipy.linalg.expm`` of a 16x16 matrix took 20 ms on two threads
+#: and 0.025 ms on one.  The JSON records the setting (``meta``).
+SMOKE_ENV = {"OPENBLAS_NUM_THREADS": "1"}
 
 
 def quick_run(script: str, out: Path, timeout: float = 300.0) -> tuple[str, dict]:
@@ -42,6 +52,7 @@ def quick_run(script: str, out: Path, timeout: float = 300.0) -> tuple[str, dict
         text=True,
         timeout=timeout,
         check=False,
+        env={**os.environ, **SMOKE_ENV},
     )
     assert result.returncode == 0, result.stderr
     return result.stdout, json.loads(out.read_text(encoding="utf-8"))
