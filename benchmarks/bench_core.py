@@ -109,10 +109,10 @@ class _Case:
 def _truth_row(case, n, fast_repeats, slow_repeats):
     """Timings of both models at ``n`` points, and how far apart they are."""
     t = case.grid(n)
-    closed_s = best_of(lambda: case.closed(t), fast_repeats)[0]
-    truth_s = best_of(lambda: case.integrated(t), slow_repeats)[0]
-    # The two compute the same outputs: report how close they are.
-    difference = np.max(np.abs(np.stack(case.closed(t), axis=1) - case.integrated(t)), axis=0)
+    closed_s, closed = best_of(lambda: case.closed(t), fast_repeats)
+    truth_s, integrated = best_of(lambda: case.integrated(t), slow_repeats)
+    # The two compute the same outputs (those of the timed calls): report how close they are.
+    difference = np.max(np.abs(np.stack(closed, axis=1) - integrated), axis=0)
     return {
         "points": n,
         "closed_form_s": closed_s,
@@ -176,8 +176,10 @@ def run(quick=False):
     Parameters
     ----------
     quick : bool, default False
-        Smaller sizes and single repeats (smoke run); the goals are then
-        evaluated at the largest sizes measured and are not meaningful.
+        Smaller sizes and fewer repeats (smoke run: one truth integration
+        per size, the best of three of the millisecond timings); the goals
+        are then evaluated at the largest sizes measured and are not
+        meaningful.
 
     Returns
     -------
@@ -186,11 +188,11 @@ def run(quick=False):
         ``floor_comparison`` and ``goals`` (times in s).
     """
     case = _Case()
-    fast_repeats = 1 if quick else 5
+    fast_repeats = 3 if quick else 5
     slow_repeats = 1 if quick else 2
 
-    # Warm up (imports, caches) outside the timings.
-    warm = case.grid(11)
+    # Warm up (imports, caches) outside the timings: the first second is enough.
+    warm = np.linspace(0.0, 1.0, 11)
     case.closed(warm)
     case.integrated(warm)
 
@@ -295,7 +297,7 @@ def main(argv=None):
     return run_main(
         argv,
         description=__doc__.split("\n\n")[0],
-        quick_help="small sizes, one repeat (smoke run)",
+        quick_help="small sizes, fewer repeats (smoke run)",
         default_out=DEFAULT_OUT,
         run=run,
         report=format_report,

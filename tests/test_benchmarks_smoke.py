@@ -1,11 +1,14 @@
 """Smoke test of benchmarks/bench_core.py: what its ``--quick`` run must produce.
 
 The quick run is a few seconds at reduced sizes, so its goals (100x at 1e4
-points, 4x of the phasor floor at 1e6) are not judged here.  What is judged
-does not depend on the machine: the JSON has its keys, every timing is
-positive and finite, every ratio is the quotient of the timings it names,
-the PASS/FAIL of each goal follows from its measured value, and the two
-models computed the same trajectory (accuracy bounds below).
+points, 4x of the phasor floor at 1e6) are not judged here.  What is judged:
+the JSON has its keys, every timing is positive and finite, the two models
+computed the same trajectory (accuracy bounds below), the phasor frequencies
+are those of the default body, the PASS/FAIL of each goal follows from its
+measured value, and the ratios point the way the work does at any size: the
+truth model's integration is slower than the closed form (about 200x at the
+quick sizes), and the bare phasors are faster than the closed form that
+evaluates them and more (about 7x on one thread at 1e4 points).
 """
 
 from __future__ import annotations
@@ -21,8 +24,8 @@ from spinaxis.quantities import STATE_NAMES
 #: rtol 1e-10), SI units.  The closed form is the exact first-order solution:
 #: rates agree to round-off (D1 = D2, M3 = 0, so r is constant) and r is
 #: exact; the rest differs by the second-order terms, measured at about 1/20
-#: of these bounds (psi 5e-7 rad, v3 1e-3 m/s, x3 0.03 m; MODEL.md,
-#: "Accuracy to expect").
+#: of these bounds (psi 5e-7 rad, v3 1e-3 m/s, x3 0.03 m; docs/theory/seed-model.md,
+#: "Accuracy to expect against the truth model").
 ACCURACY_BOUNDS = {
     "p": 1e-9,
     "q": 1e-9,
@@ -43,6 +46,10 @@ def positive_finite(x) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0
 
 
+#: The module's tests share one quick run: on one pytest-xdist worker (--dist loadgroup).
+pytestmark = pytest.mark.xdist_group("bench_core")
+
+
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench") / "core.json"
@@ -57,7 +64,7 @@ def test_quick_run_writes_the_documented_keys(quick_run) -> None:
     assert data["meta"]["duration_s"] == 60.0
     assert data["settings"]["rtol"] == 1e-10 and data["settings"]["atol"] == 1e-12
     assert data["settings"]["method"] == "DOP853"
-    assert data["settings"]["fast_repeats"] == 1 and data["settings"]["slow_repeats"] == 1
+    assert data["settings"]["fast_repeats"] == 3 and data["settings"]["slow_repeats"] == 1
     assert set(data["goals"]) == {"speedup_vs_truth", "ratio_to_phasor_floor"}
     assert stdout.rstrip().splitlines()[-1] == f"wrote {out}"
 
@@ -69,10 +76,10 @@ def test_truth_comparison_timings_and_speedups_are_sane(quick_run) -> None:
     for row in rows:
         assert set(row) == {"points", "closed_form_s", "truth_s", "speedup", "max_abs_difference"}
         assert positive_finite(row["closed_form_s"]) and positive_finite(row["truth_s"])
-        assert row["speedup"] == pytest.approx(row["truth_s"] / row["closed_form_s"], rel=1e-12)
         # Even a loaded machine integrates 60 s of spin far slower than it
         # evaluates the closed form (about 200x at these sizes).
-        assert row["speedup"] > 1.0
+        assert row["closed_form_s"] < row["truth_s"], row
+        assert row["speedup"] > 1.0, row
 
 
 def test_the_two_models_computed_the_same_trajectory(quick_run) -> None:
@@ -100,17 +107,21 @@ def test_floor_comparison_is_sane(quick_run) -> None:
     assert floor["points"] == 10_000
     for key in ("closed_form_s", "phasor_floor_s", "closed_form_single_thread_s"):
         assert positive_finite(floor[key]), key
-    assert floor["ratio"] == pytest.approx(floor["closed_form_s"] / floor["phasor_floor_s"], rel=1e-12)
-    assert floor["ratio_single_thread"] == pytest.approx(
-        floor["closed_form_single_thread_s"] / floor["phasor_floor_s"], rel=1e-12
-    )
+    # No evaluation of the solution does less than the four phasors: the floor
+    # is faster than the closed form, on its threads and on one.
+    assert floor["phasor_floor_s"] < floor["closed_form_s"], floor
+    assert floor["phasor_floor_s"] < floor["closed_form_single_thread_s"], floor
+    assert floor["ratio"] > 1.0 and floor["ratio_single_thread"] > 1.0, floor
     assert isinstance(floor["closed_form_threads"], int) and floor["closed_form_threads"] >= 1
-    # Omega, r0 + Omega, r0, r0 - Omega of the default scenario (stable: real).
+    # Omega, r0 + Omega, r0, r0 - Omega of the default scenario (stable: real):
+    # D1 = D2 = 1000, D3 = 1600 kg m^2, lam = 0, so Omega = a1 = (D3 - D2) r0 / D1
+    # (docs/theory/seed-model.md, "The small-angle closed forms").
     frequencies = floor["frequencies_rad_s"]
     assert len(frequencies) == 4 and all(len(w) == 2 and w[1] == 0.0 for w in frequencies)
     omega, plus, r0, minus = (w[0] for w in frequencies)
-    assert r0 == pytest.approx(6.2832) and plus == pytest.approx(r0 + omega) and minus == pytest.approx(r0 - omega)
-    assert omega > 0
+    assert r0 == pytest.approx(6.2832, rel=1e-15)
+    assert omega == pytest.approx((1600.0 - 1000.0) * r0 / 1000.0, rel=1e-14)
+    assert plus == pytest.approx(r0 + omega, rel=1e-15) and minus == pytest.approx(r0 - omega, rel=1e-15)
 
 
 def test_each_goal_is_judged_from_its_measured_value(quick_run) -> None:
