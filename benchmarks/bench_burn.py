@@ -111,16 +111,18 @@ class _Case:
 
 
 def _truth_row(case, n, fast, slow):
+    """The timings and the accuracy at ``n`` points, and the truth trajectory computed there."""
     t = case.grid(n)
     closed_s, closed = best_of(lambda: case.closed(t), fast)
     truth_s, reference = best_of(lambda: case.integrated(t), slow)
-    return {
+    row = {
         "points": n,
         "closed_form_s": closed_s,
         "truth_s": truth_s,
         "speedup": truth_s / closed_s,
         "error_of_motion": motion_errors(closed, reference),
     }
+    return row, reference
 
 
 def _interval_rows(case, subdivisions, fast, reference, t):
@@ -155,7 +157,8 @@ def run(quick=False):
     Parameters
     ----------
     quick : bool, default False
-        Smaller sizes and single repeats (smoke run).
+        Smaller sizes and fewer repeats (smoke run: one truth integration
+        per size, the best of three of the millisecond timings).
 
     Returns
     -------
@@ -165,16 +168,19 @@ def run(quick=False):
     """
     burning = _Case(default_scenario())
     constant = _Case(example_scenario("constant-mass"))
-    fast, slow = (1, 1) if quick else (7, 2)
-    warm = burning.grid(11)
+    fast, slow = (3, 1) if quick else (7, 2)
+    # Warm up (imports, caches) outside the timings: the first second is enough.
+    warm = np.linspace(0.0, 1.0, 11)
     burning.closed(warm)
     burning.integrated(warm)
     constant.closed(warm)
 
-    truth_rows = [_truth_row(burning, n, fast, slow) for n in (QUICK_TRUTH_POINTS if quick else TRUTH_POINTS)]
+    rows = [_truth_row(burning, n, fast, slow) for n in (QUICK_TRUTH_POINTS if quick else TRUTH_POINTS)]
+    truth_rows = [row for row, _reference in rows]
+    # The interval study reuses the truth trajectory of the comparison at its size.
     n = 1_000 if quick else SPEEDUP_GOAL_POINTS
     t = burning.grid(n)
-    reference = burning.integrated(t)
+    reference = next(reference for row, reference in rows if row["points"] == n)
     interval_rows = _interval_rows(burning, QUICK_SUBDIVISIONS if quick else SUBDIVISIONS, fast, reference, t)
     burn_s = best_of(lambda: burning.closed(t), fast)[0]
     constant_s = best_of(lambda: constant.closed(t), fast)[0]
@@ -252,7 +258,7 @@ def main(argv=None):
     return run_main(
         argv,
         description=__doc__.split("\n\n")[0],
-        quick_help="small sizes, one repeat (smoke run)",
+        quick_help="small sizes, fewer repeats (smoke run)",
         default_out=DEFAULT_OUT,
         run=run,
         report=format_report,
