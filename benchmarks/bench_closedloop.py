@@ -39,6 +39,10 @@ TRUTH = {
 MODELS = {"constant-mass": CONSTANT_MASS_TOML, "burning": DEFAULT_SCENARIO_TOML}
 KINDS = ("none", "lqr", "mpc")
 GOAL_REAL_TIME = 20.0
+#: Simulated flight of the full run and of ``--quick`` (10 control periods: a smoke run), s.
+DURATION, QUICK_DURATION = 60.0, 2.0
+#: Flight of the ``--quick`` warm-up (two control periods: imports and CasADi, not the timings), s.
+QUICK_WARM_UP = 0.4
 DEFAULT_OUT = Path(__file__).parent / "results" / "closedloop.json"
 
 
@@ -69,7 +73,9 @@ def run(quick=False):
     Parameters
     ----------
     quick : bool, optional
-        10 s of flight and one repeat instead of 60 s and three.
+        :data:`QUICK_DURATION` of flight, one repeat and a short warm-up
+        instead of :data:`DURATION`, three repeats and a warm-up of the
+        whole flight.
 
     Returns
     -------
@@ -78,11 +84,12 @@ def run(quick=False):
         one entry per loop kind) and ``goals`` (the MPC's real-time factor on
         each scenario).
     """
-    duration = 10.0 if quick else 60.0
+    duration = QUICK_DURATION if quick else DURATION
     repeats = 1 if quick else 3
     scenarios = {name: _scenario(name, duration) for name in MODELS}
-    for scenario in scenarios.values():  # warm-up (imports, CasADi)
-        closed_loop(scenario, "mpc", seed=0, uncontrolled=False, control_rate=5.0)
+    for name, scenario in scenarios.items():  # warm-up (imports, CasADi)
+        warm = _scenario(name, QUICK_WARM_UP) if quick else scenario
+        closed_loop(warm, "mpc", seed=0, uncontrolled=False, control_rate=5.0)
     loops = {name: {kind: _run(sc, kind, repeats) for kind in KINDS} for name, sc in scenarios.items()}
     goals = {}
     for name in MODELS:
@@ -143,7 +150,7 @@ def main(argv=None) -> int:
     return run_main(
         argv,
         description=__doc__.splitlines()[0],
-        quick_help="10 s of flight, one repeat",
+        quick_help=f"{QUICK_DURATION:g} s of flight, one repeat (smoke run)",
         default_out=DEFAULT_OUT,
         run=run,
         report=report,
