@@ -68,6 +68,9 @@ KF_STEPS, QUICK_KF_STEPS = 3001, 400
 UKF_STEPS, QUICK_UKF_STEPS = 3001, 200
 DIRECT_STEPS, QUICK_DIRECT_STEPS = 300, 20
 IVP_STEPS, QUICK_IVP_STEPS = 300, 20
+#: Seconds synthesised in --quick mode (the full run synthesises the whole
+#: scenario): 501 samples at 50 Hz, more than the largest quick step count.
+QUICK_SYNTH_DURATION = 10.0
 
 #: Goals.
 KF_GOAL = 20_000.0
@@ -146,13 +149,23 @@ class Sizes:
     direct: int
     ivp: int
     repeats: int
+    #: Seconds of data synthesised (None: the whole scenario).
+    duration: float | None = None
 
     @classmethod
     def of(cls, quick):
         """The full or the ``--quick`` sizes."""
         if quick:
-            return cls(QUICK_KF_STEPS, QUICK_UKF_STEPS, QUICK_DIRECT_STEPS, QUICK_IVP_STEPS, 1)
+            return cls(QUICK_KF_STEPS, QUICK_UKF_STEPS, QUICK_DIRECT_STEPS, QUICK_IVP_STEPS, 1, QUICK_SYNTH_DURATION)
         return cls(KF_STEPS, UKF_STEPS, DIRECT_STEPS, IVP_STEPS, 3)
+
+    def data(self, scenario):
+        """The measurements of ``scenario`` synthesised with seed 1, as many rows as the most steps timed or more."""
+        meas = synthesize(scenario, seed=1, duration=self.duration).measurements
+        steps = max(self.kf, self.ukf, self.direct, self.ivp)
+        if meas.t.size < steps:
+            raise ValueError(f"duration: {meas.t.size} samples synthesised, fewer than the {steps} steps timed")
+        return meas
 
 
 @dataclasses.dataclass(frozen=True)
@@ -182,7 +195,7 @@ def timed(func, steps, repeats):
 def burning_kf_run(sizes):
     """The kf on the burning default: a frozen exact discretisation per step."""
     scenario = spinaxis.default_scenario()
-    meas = head(synthesize(scenario, seed=1).measurements, sizes.kf)
+    meas = head(sizes.data(scenario), sizes.kf)
     KalmanEstimator(scenario).run(head(meas, 20))
     return {"kf_burn": timed(lambda: KalmanEstimator(scenario).run(meas), sizes.kf, sizes.repeats)}
 
@@ -240,11 +253,13 @@ def agreement(runs, sizes):
 
 
 def final_estimates(runs):
-    """The last torque and lam estimates of the timed kf and ukf."""
+    """The last torque and lam estimates of the timed kf and ukf, with their 1-sigma."""
     kf_est, ukf_est = runs["kf"].estimate, runs["ukf"].estimate
     return {
         "kf_M1_N_m": float(kf_est.value("M1")[-1]),
+        "kf_sd_M1_N_m": float(kf_est.sigma("M1")[-1]),
         "ukf_M1_N_m": float(ukf_est.value("M1")[-1]),
+        "ukf_sd_M1_N_m": float(ukf_est.sigma("M1")[-1]),
         "ukf_lam_N_m_s": float(ukf_est.value("lam")[-1]),
         "ukf_sd_lam_N_m_s": float(ukf_est.sigma("lam")[-1]),
     }
@@ -281,7 +296,8 @@ def run(quick=False):
     Parameters
     ----------
     quick : bool, default False
-        Fewer steps and single repeats (smoke run).
+        Fewer steps, single repeats and :data:`QUICK_SYNTH_DURATION` of
+        data (smoke run).
 
     Returns
     -------
@@ -292,8 +308,8 @@ def run(quick=False):
     """
     scenario = spinaxis.example_scenario("constant-mass")
     prior = dataclasses.replace(scenario, loads=Loads((0.0, 0.0, 0.0), scenario.loads.force))
-    meas = synthesize(scenario, seed=1).measurements
     sizes = Sizes.of(quick)
+    meas = sizes.data(scenario)
     runs = {**closed_form_runs(prior, meas, sizes), **burning_kf_run(sizes), **integrator_runs(prior, meas, sizes)}
     settings = {
         "rtol": RTOL,

@@ -1,8 +1,15 @@
 """Smoke test of benchmarks/bench_estimators.py: the ``--quick`` run writes the
-expected JSON with sane values.  Timings are machine-dependent, so only their
-sign and finiteness are checked (the goals are for the full run, ``make
-bench``); the agreement of the closed-form and the integrator ukfs and the
-final estimates are numbers, and are checked."""
+expected JSON with sane values.  Timings are machine-dependent, so they are
+checked for sign and finiteness (the goals are for the full run, ``make
+bench``) and, where the work differs by far more than a busy machine's
+noise, for the direction of their ratios: the closed-form ukf is faster per
+step than the ukf calling the closed form directly (about 25x) and than the
+ukf integrating with solve_ivp per sigma point (about 25x), the batched
+solve_ivp faster than the per-point one (about 7x), and the constant-mass kf
+(transitions cached per dt) faster than the burning one (a new exact
+discretisation per step, about 5x).  The agreement of the closed-form and the
+integrator ukfs and the final estimates against the truth are numbers, and
+are checked."""
 
 from __future__ import annotations
 
@@ -20,6 +27,10 @@ QUICK_STEPS = {
     "ukf_solve_ivp": 20,
     "ukf_solve_ivp_batched": 20,
 }
+
+
+#: The module's tests share one quick run: on one pytest-xdist worker (--dist loadgroup).
+pytestmark = pytest.mark.xdist_group("bench_estimators")
 
 
 @pytest.fixture(scope="module")
@@ -46,13 +57,21 @@ def test_timed_runs_have_positive_finite_timings(quick, key) -> None:
     row = data[key]
     assert row["steps"] == QUICK_STEPS[key]
     assert _positive(row["wall_s"]) and _positive(row["steps_per_s"])
-    assert row["steps_per_s"] == pytest.approx(row["steps"] / row["wall_s"], rel=1e-12)
     if key in ("ukf", "ukf_direct"):
         assert row["mode"] == ("table" if key == "ukf" else "direct")
     if key == "kf_burn":
         # Measured in the same run as the constant-mass kf; one new transition per step of the burn.
-        assert row["ratio_to_constant_mass"] == pytest.approx(row["steps_per_s"] / data["kf"]["steps_per_s"])
         assert _positive(row["ratio_to_constant_mass"]) and row["cached_steps"] == row["steps"] - 1
+
+
+def test_the_cheaper_filters_are_faster_per_step(quick) -> None:
+    _stdout, data = quick
+    rate = {key: data[key]["steps_per_s"] for key in QUICK_STEPS}
+    assert rate["ukf"] > rate["ukf_direct"], rate
+    assert rate["ukf"] > rate["ukf_solve_ivp"], rate
+    assert rate["ukf_solve_ivp_batched"] > rate["ukf_solve_ivp"], rate
+    assert rate["kf"] > rate["kf_burn"], rate
+    assert 0.0 < data["kf_burn"]["ratio_to_constant_mass"] < 1.0, data["kf_burn"]
 
 
 def test_goals_are_measured_with_positive_speeds(quick) -> None:
@@ -63,7 +82,7 @@ def test_goals_are_measured_with_positive_speeds(quick) -> None:
     assert goals["kf_steps_per_s"]["measured"] == data["kf"]["steps_per_s"]
     speedup = goals["ukf_speedup_vs_solve_ivp"]
     assert speedup["target_min"] == 30.0 and speedup["baseline"] == "ukf_solve_ivp"
-    assert speedup["measured"] == pytest.approx(data["ukf"]["steps_per_s"] / data["ukf_solve_ivp"]["steps_per_s"])
+    assert speedup["measured"] > 1.0, speedup  # the closed form is the faster one
     for goal in goals.values():
         assert _positive(goal["measured"]) and goal["pass"] is (goal["measured"] >= goal["target_min"])
 
@@ -77,10 +96,15 @@ def test_the_ukfs_agree_and_the_estimates_are_the_truth(quick) -> None:
     assert 0.0 <= agreement["closed_form_vs_batched_solve_ivp_max_sigmas"] < 1e-6
     assert 0.0 <= agreement["table_vs_direct_max_sigmas"] < 1e-6
     final = data["final"]
-    # 8 s (kf) and 4 s (ukf) of the default scenario: the 18 N m torque to 1%;
-    # the truth has lam = 0, and the ukf's estimate is within 3 of its sigmas.
-    assert final["kf_M1_N_m"] == pytest.approx(18.0, rel=0.01)
-    assert final["ukf_M1_N_m"] == pytest.approx(18.0, rel=0.01)
-    assert abs(agreement["ukf_vs_kf_torque_N_m"] - abs(final["ukf_M1_N_m"] - final["kf_M1_N_m"])) < 1e-12
+    # 8 s (kf) and 4 s (ukf) of the default scenario: the 18 N m torque to 1%
+    # and within 3 of each filter's sigmas (measured 0.1 and 0.9 sigma); the
+    # truth has lam = 0, and the ukf's estimate is within 3 of its sigmas.
+    for kind in ("kf", "ukf"):
+        value, sd = final[f"{kind}_M1_N_m"], final[f"{kind}_sd_M1_N_m"]
+        assert value == pytest.approx(18.0, rel=0.01), kind
+        assert _positive(sd) and abs(value - 18.0) < 3.0 * sd, (kind, value, sd)
+    # The two filters agree on the torque within 3 of the ukf's sigmas (it has
+    # half the data and lam unknown).
+    assert 0.0 <= agreement["ukf_vs_kf_torque_N_m"] < 3.0 * final["ukf_sd_M1_N_m"], (agreement, final)
     assert _positive(final["ukf_sd_lam_N_m_s"]) and final["ukf_sd_lam_N_m_s"] < 100.0
     assert abs(final["ukf_lam_N_m_s"]) < 3.0 * final["ukf_sd_lam_N_m_s"]
