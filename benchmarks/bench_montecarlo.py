@@ -239,7 +239,7 @@ def truth_seconds(result, indices):
     return float(np.mean(per_case))
 
 
-def burning(cases, truth_cases, constant_one_thread_s):
+def burning(cases, truth_cases, constant_one_thread_s, warm_up=True):
     """The burning study (item 4 of the module notes), :data:`BURN_REPEATS` timed runs.
 
     Parameters
@@ -248,6 +248,8 @@ def burning(cases, truth_cases, constant_one_thread_s):
         Cases and truth-model cases.
     constant_one_thread_s : float
         Wall time of the constant-mass run of as many cases on one thread, s.
+    warm_up : bool, default True
+        Run the study once before the timings (not in a ``--quick`` smoke run).
 
     Returns
     -------
@@ -255,7 +257,8 @@ def burning(cases, truth_cases, constant_one_thread_s):
         The ``burn`` section of the results.
     """
     scenario = spinaxis.default_scenario()
-    montecarlo.run(scenario, cases=min(cases, 2 * montecarlo.CHUNK_CASES), seed=SEED)  # warm-up
+    if warm_up:
+        montecarlo.run(scenario, cases=min(cases, 2 * montecarlo.CHUNK_CASES), seed=SEED)
     local_s, local = best_of(lambda: montecarlo.run(scenario, cases=cases, seed=SEED), BURN_REPEATS)
     single_s, single = best_of(lambda: montecarlo.run(scenario, cases=cases, seed=SEED, executor=1), BURN_REPEATS)
     spot = montecarlo.verify_cases(local, truth_cases)
@@ -284,7 +287,7 @@ def burning(cases, truth_cases, constant_one_thread_s):
     }
 
 
-def on_cluster(scenario, cases, repeats):
+def on_cluster(scenario, cases, repeats, warm_up=True):
     """The study on a new LocalCluster of :data:`WORKERS` workers, after a warm-up run.
 
     Parameters
@@ -293,6 +296,9 @@ def on_cluster(scenario, cases, repeats):
         The scenario.
     cases, repeats : int
         Cases and timed repeats.
+    warm_up : bool, default True
+        Run the study once before the timings, to load the imports on the
+        workers (not in a ``--quick`` smoke run).
 
     Returns
     -------
@@ -306,7 +312,8 @@ def on_cluster(scenario, cases, repeats):
     start = time.perf_counter()
     with DaskExecutor.local(WORKERS) as cluster:
         startup_s = time.perf_counter() - start
-        montecarlo.run(scenario, cases=cases, seed=SEED, executor=cluster)  # warm-up: imports on the workers
+        if warm_up:
+            montecarlo.run(scenario, cases=cases, seed=SEED, executor=cluster)
         seconds, result = best_of(lambda: montecarlo.run(scenario, cases=cases, seed=SEED, executor=cluster), repeats)
     return startup_s, seconds, result
 
@@ -317,7 +324,7 @@ def run(quick=False):
     Parameters
     ----------
     quick : bool, default False
-        Small sizes and one repeat (a smoke run).
+        Small sizes, one repeat and no warm-up runs (a smoke run).
 
     Returns
     -------
@@ -334,13 +341,14 @@ def run(quick=False):
     # 1. In one process, end to end (make_plan included): on all available
     # CPUs (threads, the default) and on one thread.
     threads = montecarlo.default_threads()
-    montecarlo.run(scenario, cases=min(cases, 2 * montecarlo.CHUNK_CASES), seed=SEED)  # warm-up
+    if not quick:  # warm-up
+        montecarlo.run(scenario, cases=min(cases, 2 * montecarlo.CHUNK_CASES), seed=SEED)
     local_s, local = best_of(lambda: montecarlo.run(scenario, cases=cases, seed=SEED), repeats)
     single_s, single = best_of(lambda: montecarlo.run(scenario, cases=cases, seed=SEED, executor=1), repeats)
     parts = breakdown(local.plan)
 
     # 2. The same cases on a LocalCluster.
-    startup_s, cluster_s, remote = on_cluster(scenario, cases, repeats)
+    startup_s, cluster_s, remote = on_cluster(scenario, cases, repeats, warm_up=not quick)
 
     # 3. Truth model, per case, on cases of the same study.
     indices = montecarlo.verify_indices(local.plan, truth_cases)
@@ -351,7 +359,7 @@ def run(quick=False):
     cases_per_s = cases / local_s
 
     # 4. The burning default scenario, on the same executors.
-    burn_part = burning(cases, truth_cases, single_s)
+    burn_part = burning(cases, truth_cases, single_s, warm_up=not quick)
 
     return {
         "meta": machine_meta(quick),
@@ -512,7 +520,7 @@ def main(argv=None):
     return run_main(
         argv,
         description=__doc__.split("\n\n")[0],
-        quick_help="small sizes, one repeat (smoke run)",
+        quick_help="small sizes, one repeat, no warm-up (smoke run)",
         default_out=DEFAULT_OUT,
         run=run,
         report=format_report,

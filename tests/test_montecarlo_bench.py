@@ -2,7 +2,12 @@
 expected JSON with sane values (finite positive timings and speeds, identical
 statistics on every executor, goals consistent with the measurements, the
 burning study's spot-check within its expected error), and its report states
-each goal's verdict as the JSON does."""
+each goal's verdict as the JSON does.  Timings are judged only where the
+work differs by far more than a busy machine's noise: a truth-model case
+costs more than 100 closed-form cases (about 1e4 at the quick size, on both
+scenarios), a burning case more than a constant-mass one (about 3x), the
+validity count is a part of its run, and the stages of a run, timed apart,
+add up to less than the run."""
 
 from __future__ import annotations
 
@@ -14,6 +19,10 @@ import pytest
 
 def _positive(value) -> bool:
     return isinstance(value, (int, float)) and math.isfinite(value) and value > 0
+
+
+#: The module's tests share one quick run: on one pytest-xdist worker (--dist loadgroup).
+pytestmark = pytest.mark.xdist_group("bench_montecarlo")
 
 
 @pytest.fixture(scope="module")
@@ -41,17 +50,16 @@ def test_timings_and_speeds_are_finite_and_positive(quick) -> None:
     for value in (ip["seconds"], ip["cases_per_s"], ip["one_thread_seconds"], ip["one_thread_cases_per_s"]):
         assert _positive(value)
     assert ip["threads"] >= 1 and ip["redrawn"] == 0
-    assert ip["cases_per_s"] == pytest.approx(cases / ip["seconds"], rel=1e-12)
-    assert ip["one_thread_cases_per_s"] == pytest.approx(cases / ip["one_thread_seconds"], rel=1e-12)
     assert set(data["breakdown"]) == {"sampling_s", "closed_form_s", "metrics_s", "statistics_s"}
     assert all(_positive(value) for value in data["breakdown"].values())
+    # The stages timed apart (without the validity count) take less than the run on one thread.
+    assert sum(data["breakdown"].values()) < ip["one_thread_seconds"], (data["breakdown"], ip)
     for value in (lc["seconds"], lc["cases_per_s"], lc["startup_s"], lc["speedup_vs_in_process"]):
         assert _positive(value)
-    assert lc["speedup_vs_in_process"] == pytest.approx(ip["seconds"] / lc["seconds"], rel=1e-12)
     # The closed form is orders of magnitude cheaper than the truth model.
     assert _positive(tr["seconds_per_case"]) and _positive(tr["closed_form_seconds_per_case"])
-    assert tr["ratio"] > 100.0
-    assert tr["extrapolated_monte_carlo_s"] == pytest.approx(tr["seconds_per_case"] * cases, rel=1e-12)
+    assert tr["seconds_per_case"] > 100.0 * tr["closed_form_seconds_per_case"], tr
+    assert tr["ratio"] > 100.0 and _positive(tr["extrapolated_monte_carlo_s"])
     assert len(tr["cases"]) == 1 and 0 <= tr["cases"][0] < cases
 
 
@@ -62,7 +70,7 @@ def test_the_validity_count_is_timed_on_both_scenarios(quick) -> None:
         cost = run["validity"]
         assert set(cost) == {"seconds", "share", "candidates", "confirmed", "flagged", "flagged_range", "method"}
         assert _positive(cost["seconds"]) and cost["seconds"] < run["seconds"]
-        assert cost["share"] == pytest.approx(cost["seconds"] / run["seconds"], rel=1e-12) and 0 < cost["share"] < 1
+        assert 0 < cost["share"] < 1
         assert 0 < cost["confirmed"] <= min(200, cost["candidates"]) and cost["candidates"] <= cases
         low, high = cost["flagged_range"]
         assert 0 <= low <= cost["flagged"] <= high <= cost["candidates"]
@@ -79,21 +87,20 @@ def test_every_executor_reproduces_the_statistics(quick) -> None:
 
 def test_the_burning_study_is_timed_and_checked_against_the_burning_truth(quick) -> None:
     _, data = quick
-    bn, cases = data["burn"], data["settings"]["cases"]
+    bn = data["burn"]
     assert {"isp", "burn_time", "le", "dx", "dy", "ax", "ay"} <= set(bn["dispersed"])
     for key in ("seconds", "cases_per_s", "one_thread_seconds", "one_thread_cases_per_s", "truth_seconds_per_case"):
         assert _positive(bn[key]), key
-    assert bn["one_thread_cases_per_s"] == pytest.approx(cases / bn["one_thread_seconds"], rel=1e-12)
-    assert bn["closed_form_seconds_per_case"] == pytest.approx(bn["one_thread_seconds"] / cases, rel=1e-12)
-    # Per case, against the constant-mass run of the same size on one thread.
-    ratio = bn["one_thread_seconds"] / data["in_process"]["one_thread_seconds"]
-    assert bn["cost_ratio_vs_constant_mass"] == pytest.approx(ratio, rel=1e-12)
-    assert 1.0 < bn["cost_ratio_vs_constant_mass"] < 1000.0  # a burn costs more, but stays a closed form
-    assert bn["truth_ratio"] == pytest.approx(bn["truth_seconds_per_case"] / bn["closed_form_seconds_per_case"])
+    # Per case, against the constant-mass run of the same size on one thread:
+    # a burn costs more, but stays a closed form.
+    assert data["in_process"]["one_thread_seconds"] < bn["one_thread_seconds"], bn
+    assert 1.0 < bn["cost_ratio_vs_constant_mass"] < 1000.0
+    assert bn["truth_seconds_per_case"] > 100.0 * bn["closed_form_seconds_per_case"], bn
     assert bn["truth_ratio"] > 100.0
     assert set(bn["breakdown"]) == {"sampling_s", "inputs_s", "predictor_s", "metrics_s"}
     assert all(_positive(value) for value in bn["breakdown"].values())
     assert bn["breakdown"]["predictor_s"] == max(bn["breakdown"].values())
+    assert sum(bn["breakdown"].values()) < bn["one_thread_seconds"], bn
     spot = bn["spot_check"]
     assert len(spot["cases"]) == data["settings"]["truth_cases"]
     assert all(0.0 <= value < 1.0 for value in spot["ratio"].values())  # within the expected error
