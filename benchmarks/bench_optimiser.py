@@ -73,10 +73,13 @@ shooting = importlib.import_module("spinaxis.controllers.design.shooting")
 HEADLINE_SEGMENTS = 40
 SCALING_SEGMENTS = (10, 40, 160)
 SCALING_TERMINAL = {"coning": 1e-5}
-#: ``--quick``: a 15 s horizon with 10 segments (1.5 s each, as in the full run).
-QUICK_DURATION = 15.0
-QUICK_SEGMENTS = 10
-QUICK_SCALING_SEGMENTS = (10,)
+#: ``--quick``: a 6 s horizon with 4 segments (1.5 s each, as in the full run;
+#: the fewest with which the three default tolerances can be met at 1.5 s per
+#: segment): the shooting baseline, most of the smoke run, grows in cost
+#: with the horizon it integrates and with the segments.
+QUICK_DURATION = 6.0
+QUICK_SEGMENTS = 4
+QUICK_SCALING_SEGMENTS = (QUICK_SEGMENTS,)
 
 #: Goals.
 SPEEDUP_GOAL = 100.0
@@ -238,8 +241,9 @@ def run(quick=False):
     Parameters
     ----------
     quick : bool, default False
-        A 15 s horizon with 10 segments and single repeats (a smoke run of
-        about a minute); the goals are then not meaningful.
+        A :data:`QUICK_DURATION` horizon with :data:`QUICK_SEGMENTS`
+        segments and single repeats (a smoke run); the goals are then not
+        meaningful.
 
     Returns
     -------
@@ -333,7 +337,7 @@ def main(argv=None):
     return run_main(
         argv,
         description=__doc__.split("\n\n")[0],
-        quick_help="smoke run (15 s horizon, 10 segments)",
+        quick_help=f"smoke run ({QUICK_DURATION:g} s horizon, {QUICK_SEGMENTS} segments)",
         default_out=DEFAULT_OUT,
         run=run,
         report=report,

@@ -1,10 +1,14 @@
 """Smoke test of benchmarks/bench_optimiser.py: what the ``--quick`` run must write.
 
-Timings are machine-dependent, so they are only required to be finite and
-positive (and the speed-ups positive); the agreement of the optimum between
-the closed form, the multiple-shooting baseline (over the constant-mass and
-the burning linearised equations) and the QP path is checked to its
-tolerance.
+Timings are machine-dependent, so they are required to be finite and
+positive and, where the work differs by far more than a busy machine's
+noise, to point the right way: the closed form is faster than multiple
+shooting (about 300x at the quick size), the bare condensed sequential QP
+faster than the QP path that transcribes and then solves it (about 3x, best
+of 10), and one conic QP faster than the sequence of them (about 30x).  The
+agreement of the optimum between the closed form, the multiple-shooting
+baseline (over the constant-mass and the burning linearised equations) and
+the QP path is checked to its tolerance.
 """
 
 from __future__ import annotations
@@ -14,8 +18,8 @@ import math
 import benchrun
 import pytest
 
-#: The quick run: a 15 s horizon with 10 segments.
-QUICK_SEGMENTS = 10
+#: The quick run: a 6 s horizon with 4 segments.
+QUICK_SEGMENTS = 4
 #: Same optimum: relative cost difference between any two of the solvers.
 SAME_OPTIMUM_RTOL = 1e-6
 
@@ -39,6 +43,10 @@ COMPARISON_KEYS = {
 
 def _positive_time(value) -> bool:
     return isinstance(value, float) and math.isfinite(value) and value > 0.0
+
+
+#: The module's tests share one quick run: on one pytest-xdist worker (--dist loadgroup).
+pytestmark = pytest.mark.xdist_group("bench_optimiser")
 
 
 @pytest.fixture(scope="module")
@@ -77,7 +85,7 @@ def test_closed_form_and_shooting_reach_the_same_optimum_faster(quick):
         assert set(row) == COMPARISON_KEYS
         for key in ("closed_form_s", "shooting_s", "shooting_build_s", "speedup"):
             assert _positive_time(row[key]), (key, row[key])
-        assert row["speedup"] == pytest.approx(row["shooting_s"] / row["closed_form_s"], rel=1e-12)
+        assert row["closed_form_s"] < row["shooting_s"] and row["speedup"] > 1.0, row
         assert row["shooting_status"] == "Solve_Succeeded"
         assert row["closed_form_iterations"] > 0 and row["shooting_iterations"] > 0
         assert row["shooting_variables"] > QUICK_SEGMENTS * 2  # torques plus the shooting nodes
@@ -103,8 +111,9 @@ def test_condensed_floor_is_the_same_problem(quick):
     floor = quick[0]["condensed_floor"]
     for key in ("qp_path_s", "qp_path_solve_s", "bare_condensed_s", "single_qp_s"):
         assert _positive_time(floor[key]), key
-    assert floor["ratio_to_bare_condensed"] == pytest.approx(floor["qp_path_s"] / floor["bare_condensed_s"], rel=1e-12)
-    assert floor["bare_condensed_qp_solves"] >= 1
+    # The bare solve is the floor of the path, one QP the floor of the sequence.
+    assert floor["bare_condensed_s"] < floor["qp_path_s"] and floor["ratio_to_bare_condensed"] > 1.0, floor
+    assert floor["bare_condensed_qp_solves"] >= 1 and floor["single_qp_s"] < floor["bare_condensed_s"], floor
     assert floor["bare_cost"] == pytest.approx(floor["cost"], rel=1e-9)
 
 
