@@ -16,11 +16,21 @@ read: the optimised designs of the two shipped scenarios and one run of
 from __future__ import annotations
 
 import inspect
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+# One BLAS thread per process.  With a worker on every core, a multi-threaded
+# BLAS oversubscribes them, and its threads spin while they wait (the filters'
+# small matrix exponentials ran several times slower beside another worker
+# than alone).  Set here, before
+# pytest-xdist starts its workers and before any test starts a subprocess, so
+# all of them inherit it; a value the caller set is kept.
+for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
 
 TESTS = Path(__file__).resolve().parent
 
