@@ -293,13 +293,22 @@ def rhs_euler(t, y, body, load, drag=NO_DRAG):
     kinematics are singular at psi = +-90 deg; see :func:`rhs_quaternion`.
     """
     y = np.asarray(y, dtype=float)
+    if y.ndim == 1:
+        # One state, as solve_ivp asks for it: Python floats and math, several times
+        # cheaper than numpy's 0-d arithmetic on the same formulas.
+        return np.array(_euler_derivatives(y.tolist(), body, load, drag, math.cos, math.sin))
+    return np.stack(_euler_derivatives(y, body, load, drag, np.cos, np.sin))
+
+
+def _euler_derivatives(y, body, load, drag, cos, sin) -> tuple:
+    """The 12 derivatives of :func:`rhs_euler`, with ``cos`` and ``sin`` of the caller's kind."""
     p, q, r, psi, phi, theta = y[0], y[1], y[2], y[3], y[4], y[5]
     f1, f2, f3 = load[3], load[4], load[5]
     mass = body[4]
     dp, dq, dr = _rate_derivatives(p, q, r, body, load, drag)
-    cp, sp = np.cos(psi), np.sin(psi)
-    cf, sf = np.cos(phi), np.sin(phi)
-    ct, st = np.cos(theta), np.sin(theta)
+    cp, sp = cos(psi), sin(psi)
+    cf, sf = cos(phi), sin(phi)
+    ct, st = cos(theta), sin(theta)
     axial = r * cf - p * sf
     dpsi = p * cf + r * sf
     dphi = q - axial * sp / cp
@@ -308,7 +317,7 @@ def rhs_euler(t, y, body, load, drag=NO_DRAG):
     a1 = ((ct * cf - st * sp * sf) * f1 - st * cp * f2 + (ct * sf + st * sp * cf) * f3) / mass
     a2 = ((st * cf + ct * sp * sf) * f1 + ct * cp * f2 + (st * sf - ct * sp * cf) * f3) / mass
     a3 = (-cp * sf * f1 + sp * f2 + cp * cf * f3) / mass
-    return np.stack((dp, dq, dr, dpsi, dphi, dtheta, a1, a2, a3, y[6], y[7], y[8]))
+    return (dp, dq, dr, dpsi, dphi, dtheta, a1, a2, a3, y[6], y[7], y[8])
 
 
 def rhs_quaternion(t, y, body, load, drag=NO_DRAG):
