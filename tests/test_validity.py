@@ -208,3 +208,27 @@ def test_the_numeric_model_names_the_angle_beyond_its_euler_limit() -> None:
     traj = spinaxis.simulate(scenario, model="numeric", kinematics="quaternion", t=[0.0, 1.0])
     # The same tilt of the spin axis, whichever 3-1-2 angles the quaternion maps back to.
     assert np.cos(traj.psi[0]) * np.cos(traj.phi[0]) == pytest.approx(np.cos(1.6), rel=1e-12)
+
+
+def test_an_estimate_over_several_cases_is_each_case_own() -> None:
+    # Cases of different nutation rates stacked on a trailing axis: each keeps the running
+    # mean over its own nutation period, so the batch gives what each case gives alone.
+    rng = np.random.default_rng(7)
+    t = np.linspace(0.0, 40.0, 1501)
+    runs = []
+    for d3 in (1300.0, 1600.0, 1900.0):  # nutation about 1.9, 3.8 and 5.7 rad/s at 6.3 rad/s of spin
+        state0, _, schedule, _ = _random_case(rng)
+        body = (1000.0, 1030.0, d3, 0.0, 1200.0)
+        schedule = [(0.0, 40.0, schedule[0][2])]
+        state0 = (*state0[:2], 6.3, *state0[3:])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            runs.append((body, schedule, analytic.propagate_schedule(state0, body, schedule, t)))
+    alone = [validity.of_run(t, states, body, schedule) for body, schedule, states in runs]
+    stacked = [np.stack([states[i] for _, _, states in runs], axis=1) for i in range(12)]
+    inertia = [np.array([body[k] for body, _, _ in runs]) for k in range(3)]
+    force = [np.array([schedule[0][2][3 + k] for _, schedule, _ in runs]) for k in range(3)]
+    together = validity.estimate(t, stacked, inertia, force, 1200.0, lam=0.0)
+    for name in validity.QUANTITIES:
+        expected = [float(getattr(one, name)) for one in alone]
+        np.testing.assert_allclose(getattr(together, name), expected, rtol=1e-12, atol=0.0)

@@ -213,17 +213,31 @@ def _split_nutation(t, z, nutation):
     The running mean of ``z`` over one nutation period is its quasi-static
     part; what is left turns at the nutation frequency.  A spin error moves
     the phase of that free part (it accumulates) and the forced part only by
-    the change of the frequency (it does not)."""
+    the change of the frequency (it does not).  With several cases (the
+    trailing axes) each takes the period of its own median nutation rate,
+    as it would alone."""
     n = z.shape[0]
     if n < 3:
         return z, np.abs(z)
-    rate = float(np.median(np.asarray(nutation)))
     step = float(t[-1] - t[0]) / (n - 1)
-    width = int(np.clip(round(2.0 * np.pi / rate / step) if rate > 0 and step > 0 else n, 1, n))
+    rates = np.median(np.broadcast_to(np.asarray(nutation, dtype=float), z.shape), axis=0)
+    widths = np.array([_window(float(rate), step, n) for rate in np.ravel(rates)]).reshape(np.shape(rates))
     sums = np.concatenate((np.zeros_like(z[:1]), np.cumsum(z, axis=0)))
-    lo = np.clip(np.arange(n) - width // 2, 0, n - width)
-    forced = (sums[lo + width] - sums[lo]) / width
+    forced = np.empty_like(z)
+    for width in np.unique(widths):
+        width = int(width)
+        lo = np.clip(np.arange(n) - width // 2, 0, n - width)
+        if widths.size == 1 or np.all(widths == width):
+            forced = (sums[lo + width] - sums[lo]) / width
+            break
+        cases = widths == width
+        forced[:, cases] = (sums[lo + width][:, cases] - sums[lo][:, cases]) / width
     return forced, np.abs(z - forced)
+
+
+def _window(rate, step, n):
+    """Samples in one nutation period of ``rate`` (rad/s) at ``step`` (s), between 1 and ``n``."""
+    return int(np.clip(round(2.0 * np.pi / rate / step) if rate > 0 and step > 0 else n, 1, n))
 
 
 def _dropped_kinematics(p, r, psi, phi):
