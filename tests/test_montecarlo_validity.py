@@ -16,8 +16,11 @@ import spinaxis
 from spinaxis import cli
 from spinaxis import montecarlo as mc
 from spinaxis.errors import ScenarioError, ValidityWarning
+from spinaxis.montecarlo import batch as mc_batch
 from spinaxis.montecarlo import screen
+from spinaxis.montecarlo.sampling import case_scalars
 from spinaxis.scenario import CONSTANT_MASS_TOML, DEFAULT_SCENARIO_TOML, Scenario, loads_scenario
+from spinaxis.validity import QUANTITIES
 
 #: The constant-mass example with wide transverse rates (up to a few percent
 #: of the spin) and its inertias kept at nominal: some cases leave the
@@ -163,3 +166,39 @@ def test_the_screen_scales_the_nominal_estimate_by_the_endpoint_bounds() -> None
     asymmetric = (1000.0, 1100.0, 1600.0, 0.0, 1200.0)
     assert np.all(np.isinf(s.scaled(state0, final, asymmetric, plan.duration)))  # a zero nominal bound cannot scale
     assert np.all(s.candidates(state0, final, asymmetric, plan.duration))
+
+
+#: Burning and spin-changing studies whose confirmations go through the burn predictor: the
+#: default burn (its burn time dispersed: every case has its own thrust table), the same with
+#: one table for all, and the constant-mass example with an axial torque (no motor).
+CHANGING = {
+    "burn": DEFAULT_SCENARIO_TOML,
+    "one table": DEFAULT_SCENARIO_TOML + "[dispersions]\nburn_time = 0.0\n",
+    "axial torque": CONSTANT_MASS_TOML.replace("torque = [18.0, 0.0, 0.0]", "torque = [18.0, 0.0, 5.0]"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(CHANGING))
+def test_a_batch_of_burning_estimates_is_each_case_own(name) -> None:
+    # The batched evaluation (spinaxis.montecarlo.batch) against case_validity case by case
+    # (the burn predictor on one case, then its estimate), on seeded cases; one case is
+    # given almost no spin, where the burning series diverges and the estimate is infinite.
+    plan = mc.make_plan(loads_scenario(CHANGING[name]), cases=24, seed=5, chunk_cases=24)
+    assert plan.changing
+    deltas, _ = mc.sample_chunk(plan, 0)
+    if plan.motor is not None:
+        deltas["r"] = np.where(np.arange(24) == 7, 0.01 - plan.state0[2], deltas.get("r", 0.0))
+    reference = np.array(
+        [
+            [float(getattr(screen.case_validity(plan, case_scalars(plan, k, deltas)), q)) for q in QUANTITIES]
+            for k in range(24)
+        ]
+    )
+    batch = mc_batch.burn_fractions(plan, deltas)
+    assert batch.shape == (24, 3)
+    np.testing.assert_allclose(batch, reference, rtol=1e-8, atol=0.0)
+    if plan.motor is not None:
+        assert np.all(np.isinf(batch[7])) and np.all(np.isfinite(np.delete(batch, 7, axis=0)))
+    # confirm() takes the batch path and reports the same numbers per case.
+    confirmations = screen.confirm(plan, tuple(range(24)), deltas)
+    np.testing.assert_allclose([c.fractions for c in confirmations], reference, rtol=1e-8, atol=0.0)

@@ -37,8 +37,9 @@ three steps.
    deviations (:func:`chunk_candidates`), and :func:`choose` takes the first
    ``k_i`` of chunk ``i``, the ``k_i`` drawn from the multivariate
    hypergeometric law of the chunks' counts: a uniform sample of all the
-   candidates, without drawing any chunk again.  Constant-mass cases are
-   estimated :data:`BATCH_CASES` at a time.
+   candidates, without drawing any chunk again.  The cases are estimated
+   :data:`BATCH_CASES` at a time, burning ones too
+   (:mod:`spinaxis.montecarlo.batch`).
 
 Why the unconfirmed candidates are sampled rather than counted by their
 scaled estimate: the endpoint bound follows the trajectory estimate only
@@ -87,16 +88,17 @@ __all__ = [
 #: Largest number of candidates confirmed by their own trajectory estimate;
 #: beyond it a sample of this size is confirmed.  Measured on this project's
 #: 2-core machine, one thread: 200 estimates take about 0.3 s on the
-#: constant-mass example (in batches) and 1.2 s on the default burn (one by
-#: one), against about 1 s and 13 s for the closed form of 1e6 cases.
+#: constant-mass example and 1.2 s on the default burn (then one by one; in
+#: batches since, :mod:`spinaxis.montecarlo.batch`, about a quarter of that),
+#: against about 1 s and 13 s for the closed form of 1e6 cases.
 CONFIRM_CASES = 200
 
 #: A case is a candidate when its scaled estimate passes this fraction of
 #: the threshold.
 SCREEN_FRACTION = 1.0 / 3.0
 
-#: Constant-mass cases whose trajectory estimates are evaluated together
-#: (their trajectories take ``validity_samples`` x 12 x 8 bytes each).
+#: Cases whose trajectory estimates are evaluated together (their
+#: trajectories take ``validity_samples`` x 12 x 8 bytes each).
 BATCH_CASES = 50
 
 _FORCES = ("f1", "f2", "f3")
@@ -314,9 +316,12 @@ def _case_fractions(plan: Plan, deltas: dict[str, np.ndarray], k: int) -> list[f
 def confirm(plan: Plan, cases: tuple[int, ...], deltas: dict[str, np.ndarray]) -> list[Confirmation]:
     """The trajectory estimates of some cases (a task).
 
-    A constant-mass study evaluates them :data:`BATCH_CASES` at a time (the
-    closed form broadcasts over the cases); a burning one, whose cases each
-    have their own thrust table, one by one.
+    They are evaluated :data:`BATCH_CASES` at a time: a constant-mass study
+    in one evaluation of the closed form, which broadcasts over the cases
+    (one by one if it overflows on one of them); a burning or spin-changing
+    one with :func:`spinaxis.montecarlo.batch.burn_fractions`, one
+    coefficient evaluation per interval for the batch although each case has
+    its own thrust table.
 
     Parameters
     ----------
@@ -332,14 +337,15 @@ def confirm(plan: Plan, cases: tuple[int, ...], deltas: dict[str, np.ndarray]) -
     list of Confirmation
         In the order of ``cases``.
     """
+    from .batch import burn_fractions
+
     fractions = np.empty((len(cases), len(QUANTITIES)))
-    step = 1 if plan.changing else BATCH_CASES
-    for first in range(0, len(cases), step):
-        part = {name: values[first : first + step] for name, values in deltas.items()}
-        batch = None if plan.changing else _batch_fractions(plan, part)
+    for first in range(0, len(cases), BATCH_CASES):
+        part = {name: values[first : first + BATCH_CASES] for name, values in deltas.items()}
+        batch = burn_fractions(plan, part) if plan.changing else _batch_fractions(plan, part)
         if batch is None:
-            batch = [_case_fractions(plan, part, k) for k in range(len(cases[first : first + step]))]
-        fractions[first : first + step] = batch
+            batch = [_case_fractions(plan, part, k) for k in range(len(cases[first : first + BATCH_CASES]))]
+        fractions[first : first + BATCH_CASES] = batch
     return [Confirmation(int(case), tuple(float(x) for x in row)) for case, row in zip(cases, fractions)]
 
 
