@@ -131,14 +131,27 @@ def _node_residue(mj, inverses):
     ``h_k`` the complete homogeneous polynomials of the inverses (each
     repeated ``m_l`` times); the result is ``a[n]``, the coefficient of order
     ``mj - 1 - n`` divided by ``n!``."""
-    lead = 1.0
-    h = [1.0] + [0.0] * (mj - 1)
+    lead = None
+    h = [_ONE] + [0.0] * (mj - 1)
     for inv, ml in inverses:
-        lead = lead * _power(inv, ml)
+        power = _power(inv, ml)
+        lead = power if lead is None else lead * power
         for _ in range(ml):
             for k in range(1, mj):
                 h[k] = h[k] + inv * h[k - 1]
-    return [lead * h[mj - 1 - n] * ((-1.0) ** (mj - 1 - n) / factorial(n)) for n in range(mj)]
+    # Products by an exact 1.0 are left out: they change no bit, and on
+    # arrays of cases each is a full pass (half the work of a simple node).
+    out = []
+    for n in range(mj):
+        value = 1.0 if lead is None else lead
+        if h[mj - 1 - n] is not _ONE:
+            value = value * h[mj - 1 - n]
+        factor = (-1.0) ** (mj - 1 - n) / factorial(n)
+        out.append(value if factor == 1.0 else value * factor)
+    return out
+
+
+_ONE = 1.0  # the leading coefficient h_0 of _node_residue (an identity test skips its product)
 
 
 def _residue_coefficients(zs, ms, guard=False):
@@ -373,9 +386,12 @@ class ExpBasis:
     one basis never change): ``_phasors`` (``e^{z t}`` per node),
     ``_inverses`` (``1 / (z_a - z_b)`` per ordered pair), ``_node_residues``
     (residue coefficients of one node given the others), ``_specs`` (names,
-    residues and node pairs of one divided difference) and ``_separations``
-    (the smallest node separation of a set of pairs).  The broadcast shape
-    and the time scale of the stability test are cached properties.
+    residues and node pairs of one divided difference), ``_leads`` (the
+    products of inverse differences of a node, per sorted prefix of the
+    others), ``_distances``
+    (``|z_a - z_b|`` per pair) and ``_separations`` (the smallest of them
+    over a set of pairs).  The broadcast shape and the time scale of the
+    stability test are cached properties.
 
     Examples
     --------
@@ -403,6 +419,10 @@ class ExpBasis:
         self._specs = {}
         #: frozenset of node pairs -> ``min |z_a - z_b|`` over them
         self._separations = {}
+        #: (name a, name b) -> ``|z_a - z_b|``
+        self._distances = {}
+        #: (name, sorted (name, multiplicity) pairs) -> product of the inverse differences (:meth:`_lead`)
+        self._leads = {}
         if self.symbolic:
             self.nodes = dict(nodes)
         else:
@@ -442,12 +462,18 @@ class ExpBasis:
         return self._phasors[key]
 
     def _inverse(self, a, b):
-        """1 / (z_a - z_b), cached."""
+        """1 / (z_a - z_b), cached; that of ``(b, a)`` is its negative, formed when asked."""
         if (a, b) not in self._inverses:
-            with np.errstate(all="ignore"):
-                self._inverses[(a, b)] = 1.0 / (self.nodes[a] - self.nodes[b])
-            self._inverses[(b, a)] = -self._inverses[(a, b)]
+            if (b, a) in self._inverses:
+                self._inverses[(a, b)] = -self._inverses[(b, a)]
+            else:
+                with np.errstate(all="ignore"):
+                    self._inverses[(a, b)] = 1.0 / self._difference(a, b)
         return self._inverses[(a, b)]
+
+    def _difference(self, a, b):
+        """z_a - z_b (z_a itself when z_b is the zero node: subtracting 0 changes no bit)."""
+        return self.nodes[a] if b == "0" else self.nodes[a] - self.nodes[b]
 
     def _residues(self, keys, ms):
         """As :func:`_residue_coefficients`, with cached inverse differences
@@ -458,9 +484,29 @@ class ExpBasis:
             others = tuple(sorted((kl, ml) for i, (kl, ml) in enumerate(zip(keys, ms)) if i != j))
             memo = (kj, mj, others)
             if memo not in self._node_residues:
-                self._node_residues[memo] = _node_residue(mj, [(self._inverse(kj, kl), ml) for kl, ml in others])
+                if mj == 1:  # a simple node: its residue is the product of the inverse differences alone
+                    lead = self._lead(kj, others)
+                    self._node_residues[memo] = [1.0 if lead is None else lead]
+                else:
+                    inverses = [(self._inverse(kj, kl), ml) for kl, ml in others]
+                    self._node_residues[memo] = _node_residue(mj, inverses)
             out.append(self._node_residues[memo])
         return out
+
+    def _lead(self, key, others):
+        """``prod_l (z_key - z_l)^-m_l`` over ``others`` (sorted), None for none, as
+        :func:`_node_residue` forms it (the same products in the same order), cached
+        per prefix: the divided differences of the closed forms extend each other by
+        one node, so most products are one multiplication away from a cached one."""
+        if not others:
+            return None
+        memo = (key, others)
+        if memo not in self._leads:
+            kl, ml = others[-1]
+            power = _power(self._inverse(key, kl), ml)
+            before = self._lead(key, others[:-1])
+            self._leads[memo] = power if before is None else before * power
+        return self._leads[memo]
 
     def combo(self, terms):
         """Evaluate ``sum_i coef_i * DD[nodes_i](e^{z t})``.
@@ -548,10 +594,21 @@ class ExpBasis:
         return np.broadcast_shapes(np.shape(self.t), *(np.shape(z) for z in self.nodes.values()))
 
     def _min_separation(self, pairs):
-        """min |z_a - z_b| over node pairs, cached."""
+        """min |z_a - z_b| over node pairs, cached (and each pair's distance, shared by the sets)."""
         if pairs not in self._separations:
-            self._separations[pairs] = _min_abs([self.nodes[a] - self.nodes[b] for a, b in sorted(pairs)])
+            distances = [self._distance(a, b) for a, b in sorted(pairs)]
+            out = distances[0]
+            for d in distances[1:]:
+                out = np.minimum(out, d)
+            self._separations[pairs] = out
         return self._separations[pairs]
+
+    def _distance(self, a, b):
+        """|z_a - z_b|, cached per pair."""
+        key = (a, b)
+        if key not in self._distances:
+            self._distances[key] = np.abs(self._difference(a, b))
+        return self._distances[key]
 
     @cached_property
     def _horizon(self):
@@ -682,13 +739,6 @@ def _poly_in_t(coeffs, t):
     out = np.empty(np.broadcast_shapes(np.shape(re), np.shape(im)), dtype=complex)
     out.real = re
     out.imag = im
-    return out
-
-
-def _min_abs(values):
-    out = np.abs(values[0])
-    for v in values[1:]:
-        out = np.minimum(out, np.abs(v))
     return out
 
 
