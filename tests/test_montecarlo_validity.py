@@ -202,3 +202,27 @@ def test_a_batch_of_burning_estimates_is_each_case_own(name) -> None:
     # confirm() takes the batch path and reports the same numbers per case.
     confirmations = screen.confirm(plan, tuple(range(24)), deltas)
     np.testing.assert_allclose([c.fractions for c in confirmations], reference, rtol=1e-8, atol=0.0)
+
+
+@pytest.mark.parametrize("rate_bound", [0.0, 1e-9])
+def test_the_screen_verdict_is_that_of_the_whole_scaled_estimate(rate_bound) -> None:
+    # candidates() scales the rates first and forms the whole endpoint bound only for the cases
+    # they leave: its verdict must be the scaled estimate's over all three quantities, case by
+    # case.  Half the cases are symmetric (no rate bound), half not; a degenerate nominal rate
+    # bound (0, a symmetric nominal body) makes every asymmetric case a candidate on its rates.
+    sc = loads_scenario(CONSTANT_MASS_TOML + "[dispersions]\nrates = [0.02, 0.02, 0.0]\nangles = [0.2, 0.2, 0.0]\n")
+    plan = mc.make_plan(sc, cases=4000, seed=11, chunk_cases=4000)
+    deltas, _ = mc.sample_chunk(plan, 0)
+    symmetric = np.arange(4000) % 2 == 0
+    deltas["D2"] = np.where(symmetric, deltas["D1"], deltas["D2"])
+    cases = mc.case_inputs(plan, deltas)
+    final = spinaxis.analytic.final_state(cases.state0, cases.body, cases.schedule, positions=False, check=False)
+    s = screen.Screen(nominal=(1e-4, 2e-3, 1e-4), bound=(rate_bound, 1e3, 1.0), threshold=0.01)
+    verdict = s.candidates(cases.state0, final, cases.body, plan.duration)
+    tilt = np.hypot(cases.state0[3], cases.state0[4])
+    whole = (s.scaled(cases.state0, final, cases.body, plan.duration) > screen.SCREEN_FRACTION * 0.01) | (
+        tilt > spinaxis.validity.TILT_LIMIT
+    )
+    np.testing.assert_array_equal(verdict, whole)
+    assert 0 < np.sum(verdict[symmetric]) < symmetric.sum()  # the cases the rates leave are screened too
+    assert np.any(tilt > spinaxis.validity.TILT_LIMIT)

@@ -69,6 +69,7 @@ __all__ = [
     "check_initial",
     "estimate",
     "endpoint_bound",
+    "endpoint_rates",
     "of_run",
     "warn",
 ]
@@ -373,30 +374,59 @@ def endpoint_bound(state0, state1, body, duration, *, threshold: float = THRESHO
     """
     a = [np.asarray(x, dtype=float) for x in state0[:9]]
     b = [np.asarray(x, dtype=float) for x in state1[:9]]
-    d1, d2, d3 = (np.asarray(x, dtype=float) for x in body[:3])
     tilt = np.fmax(np.hypot(a[3], a[4]), np.hypot(b[3], b[4]))
-    rate = np.fmax(np.hypot(a[0], a[1]), np.hypot(b[0], b[1]))
+    rate, rate_error = _endpoint_rate_error(a, b, body, duration)
     spin = np.fmax(np.abs(a[2]), np.abs(b[2]))
     dropped = (rate * tilt**2 + spin * tilt**3) * duration
-    spin_error = np.abs(d2 - d1) / d3 * rate**2 * duration
-    rate_error = rate * np.abs((d3 - d1) / d1) * spin_error * duration
     attitude_error = dropped + rate_error * duration
-
-    def ratio(error, change):
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(change > 0, error / np.where(change > 0, change, 1.0), np.where(error > 0, np.inf, 0.0))
-
     change_v = np.hypot(b[6] - a[6], b[7] - a[7])
     change_3 = np.abs(b[8] - a[8])
     accel = np.abs(change_3) / np.where(duration > 0, duration, 1.0)  # mean axial acceleration, m/s^2
     velocity_error = accel * (attitude_error + tilt**2) * duration
     return Validity(
-        rates=ratio(rate_error, np.hypot(b[0] - a[0], b[1] - a[1])),
-        attitude=ratio(attitude_error, np.hypot(b[3] - a[3], b[4] - a[4])),
-        velocity=np.fmax(ratio(velocity_error, change_v), ratio(velocity_error * tilt, change_3)),
+        rates=_ratio(rate_error, np.hypot(b[0] - a[0], b[1] - a[1])),
+        attitude=_ratio(attitude_error, np.hypot(b[3] - a[3], b[4] - a[4])),
+        velocity=np.fmax(_ratio(velocity_error, change_v), _ratio(velocity_error * tilt, change_3)),
         threshold=float(threshold),
         method="endpoints",
     )
+
+
+def endpoint_rates(state0, state1, body, duration):
+    """The ``rates`` of :func:`endpoint_bound` alone (its other quantities are not formed).
+
+    Parameters
+    ----------
+    state0, state1 : sequence of 12
+        States at the start and the end (arrays over the cases).
+    body : sequence of 5
+        ``D1, D2, D3, lam, mass``.
+    duration : float
+        Length of the run, s.
+
+    Returns
+    -------
+    ndarray
+        Fraction of the motion of the rates, per case.
+    """
+    a = [np.asarray(x, dtype=float) for x in state0[:2]]
+    b = [np.asarray(x, dtype=float) for x in state1[:2]]
+    _, rate_error = _endpoint_rate_error(a, b, body, duration)
+    return _ratio(rate_error, np.hypot(b[0] - a[0], b[1] - a[1]))
+
+
+def _endpoint_rate_error(a, b, body, duration):
+    """The largest transverse rate of the two ends and the bound of its error (:func:`endpoint_bound`)."""
+    d1, d2, d3 = (np.asarray(x, dtype=float) for x in body[:3])
+    rate = np.fmax(np.hypot(a[0], a[1]), np.hypot(b[0], b[1]))
+    spin_error = np.abs(d2 - d1) / d3 * rate**2 * duration
+    return rate, rate * np.abs((d3 - d1) / d1) * spin_error * duration
+
+
+def _ratio(error, change):
+    """``error / change``; where ``change`` is zero, infinite (or zero with no error)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(change > 0, error / np.where(change > 0, change, 1.0), np.where(error > 0, np.inf, 0.0))
 
 
 def warn(validity: Validity, *, stacklevel: int = 2) -> bool:

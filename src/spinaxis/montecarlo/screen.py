@@ -63,7 +63,7 @@ import numpy as np
 
 from ..errors import ModelError
 from ..progress import Progress, report
-from ..validity import QUANTITIES, TILT_LIMIT, Validity, endpoint_bound, of_run
+from ..validity import QUANTITIES, TILT_LIMIT, Validity, endpoint_bound, endpoint_rates, of_run
 from ..validity import estimate as validity_estimate
 from .executor import Executor
 from .plan import Plan
@@ -230,15 +230,19 @@ class Screen:
         n = max(np.size(state0[0]), np.size(final[0]), 1)
         worst = np.zeros(n)
         for k, name in enumerate(QUANTITIES):
-            case = np.broadcast_to(np.asarray(getattr(bound, name), dtype=float), (n,))
-            nominal, reference = self.nominal[k], self.bound[k]
-            if reference > 0.0 and math.isfinite(reference):
-                with np.errstate(invalid="ignore", over="ignore"):
-                    value = nominal * (case / reference)
-            else:
-                value = np.where(case > 0.0, np.inf, nominal)
-            worst = np.fmax(worst, np.where(np.isnan(value), np.inf, value))
+            worst = np.fmax(worst, self._scale(k, getattr(bound, name), n))
         return worst
+
+    def _scale(self, k: int, case: Any, n: int) -> np.ndarray:
+        """Quantity ``k`` of the cases' endpoint bounds as a scaled estimate, shape (n,)."""
+        case = np.broadcast_to(np.asarray(case, dtype=float), (n,))
+        nominal, reference = self.nominal[k], self.bound[k]
+        if reference > 0.0 and math.isfinite(reference):
+            with np.errstate(invalid="ignore", over="ignore"):
+                value = nominal * (case / reference)
+        else:
+            value = np.where(case > 0.0, np.inf, nominal)
+        return np.where(np.isnan(value), np.inf, value)
 
     def candidates(self, state0: Any, final: Any, body: Any, duration: float) -> np.ndarray:
         """Which cases need their own trajectory estimate.
@@ -257,10 +261,30 @@ class Screen:
         ndarray of bool, shape (n,)
             Scaled estimate above :data:`SCREEN_FRACTION` of the threshold,
             or an initial tilt beyond :data:`spinaxis.validity.TILT_LIMIT`.
+
+        Notes
+        -----
+        The rates are scaled first, from their own bound
+        (:func:`spinaxis.validity.endpoint_rates`), and the whole endpoint
+        bound is formed only for the cases they leave: with a symmetric
+        nominal body every asymmetric case is a candidate on its rates
+        alone (module notes), and the attitude and velocity bounds of those
+        cases could not change the verdict.
         """
-        scaled = self.scaled(state0, final, body, duration)
+        limit = SCREEN_FRACTION * self.threshold
+        n = max(np.size(state0[0]), np.size(final[0]), 1)
         tilt = np.hypot(np.asarray(state0[3], dtype=float), np.asarray(state0[4], dtype=float))
-        return (scaled > SCREEN_FRACTION * self.threshold) | (tilt > TILT_LIMIT)
+        out = np.array(np.broadcast_to(tilt > TILT_LIMIT, (n,)))
+        out |= self._scale(0, endpoint_rates(state0, final, body, duration), n) > limit
+        rest = np.flatnonzero(~out)
+        if rest.size:
+
+            def pick(value):
+                return value if np.ndim(value) == 0 else np.broadcast_to(np.asarray(value, dtype=float), (n,))[rest]
+
+            parts = [tuple(pick(x) for x in group[:9]) for group in (state0, final)]
+            out[rest] = self.scaled(*parts, tuple(pick(x) for x in body), duration) > limit
+        return out
 
 
 @dataclass(frozen=True)
@@ -337,8 +361,10 @@ def confirm(plan: Plan, cases: tuple[int, ...], deltas: dict[str, np.ndarray]) -
     list of Confirmation
         In the order of ``cases``.
     """
+    from ..resources import reuse_freed_memory
     from .batch import burn_fractions
 
+    reuse_freed_memory()  # as for the chunks (spinaxis.montecarlo.run_chunk)
     fractions = np.empty((len(cases), len(QUANTITIES)))
     for first in range(0, len(cases), BATCH_CASES):
         part = {name: values[first : first + BATCH_CASES] for name, values in deltas.items()}
