@@ -112,3 +112,37 @@ def test_an_interrupted_write_leaves_the_old_file(tmp_path) -> None:
     mask = os.umask(0)
     os.umask(mask)
     assert stat.S_IMODE(target.stat().st_mode) == 0o666 & ~mask
+
+
+_FAULTS = """
+import resource, sys
+import spinaxis
+from spinaxis import montecarlo, resources
+from spinaxis.montecarlo import runner
+
+if sys.argv[1] == "default":
+    runner.reuse_freed_memory = lambda: False  # glibc's own settings
+plan = montecarlo.make_plan(spinaxis.example_scenario("constant-mass"), cases=2 * 32768, seed=1)
+runner.run_chunk(plan, 0)
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+runner.run_chunk(plan, 1)
+print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's allocator settings")
+def test_a_chunk_reuses_the_memory_its_kernels_freed() -> None:
+    # A second chunk of 32768 constant-mass cases, each in a fresh process: with glibc's
+    # defaults it faults its temporaries in again (about 12 000 pages measured); after
+    # reuse_freed_memory (what run_chunk calls) it takes them from the memory the first freed.
+    def faults(mode):
+        run = subprocess.run([sys.executable, "-c", _FAULTS, mode], capture_output=True, text=True, timeout=300)
+        assert run.returncode == 0, run.stderr
+        return int(run.stdout)
+
+    if not resources.reuse_freed_memory():
+        pytest.skip("not glibc")
+    default, reused = faults("default"), faults("reuse")
+    assert default > 4000
+    assert reused < default / 4
+    assert resources.reuse_freed_memory() is True  # once per process, then the same answer

@@ -7,12 +7,19 @@ limit, not in an allocation error deep inside numpy.  The limit is a share
 (:data:`MEMORY_SHARE`) of the memory available when the run starts, or the
 ``SPINAXIS_MEMORY_LIMIT`` environment variable (bytes, or with a ``K``,
 ``M``, ``G`` or ``T`` suffix) when that is set.
+
+:func:`reuse_freed_memory` is about time rather than room: it lets the C
+allocator reuse the memory numpy frees instead of handing it back to the
+system, which a study's many large temporaries would otherwise fault in
+again, page by page, in every chunk.
 """
 
 from __future__ import annotations
 
+import ctypes
 import os
 import shutil
+import sys
 from pathlib import Path
 
 from .errors import ScenarioError
@@ -20,12 +27,15 @@ from .errors import ScenarioError
 __all__ = [
     "BYTES_PER_SAMPLE",
     "CSV_BYTES_PER_SAMPLE",
+    "HEAP_REQUESTS",
+    "KEEP_FREE",
     "MEMORY_SHARE",
     "available_memory",
     "check_disk",
     "check_memory",
     "format_bytes",
     "memory_limit",
+    "reuse_freed_memory",
 ]
 
 #: Share of the available memory one run may plan to use.
@@ -40,6 +50,60 @@ BYTES_PER_SAMPLE = 1024
 CSV_BYTES_PER_SAMPLE = 13 * 24
 
 _SUFFIXES = {"": 1, "K": 2**10, "M": 2**20, "G": 2**30, "T": 2**40}
+
+#: Requests below this many bytes come from the C allocator's heap instead of
+#: a mapping of their own (glibc's ``M_MMAP_THRESHOLD``), after
+#: :func:`reuse_freed_memory`.
+HEAP_REQUESTS = 4 * 2**20
+
+#: Free memory the C heap keeps at its top before it returns any to the
+#: system, bytes (glibc's ``M_TRIM_THRESHOLD``), after
+#: :func:`reuse_freed_memory`: above the temporaries of one Monte Carlo chunk
+#: of 32768 constant-mass cases (48 MiB, :data:`spinaxis.montecarlo.runner.CHUNK_BYTES_PER_CASE`).
+KEEP_FREE = 64 * 2**20
+
+#: glibc's ``mallopt`` parameters.
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+
+_reusing: bool | None = None
+
+
+def reuse_freed_memory() -> bool:
+    """Let the C allocator reuse the memory numpy frees (glibc), once per process.
+
+    numpy takes every large temporary from the C allocator.  With glibc's
+    defaults a block of a few hundred kB is mapped on its own and unmapped
+    when freed, or trimmed off the top of the heap, so the next temporary of
+    the same size faults in fresh zeroed pages.  In the Monte Carlo's closed
+    form that was 12 000 page faults per chunk of 32768 cases and two thirds
+    of its time (measured on the 2-core machine: 55 ms per chunk, 17 ms
+    without the faults).  After this call, requests below
+    :data:`HEAP_REQUESTS` come from the heap, and the heap gives memory back
+    to the system only beyond :data:`KEEP_FREE` free at its top: the process
+    keeps up to that much freed memory per allocator arena (one per thread
+    that allocates) for its next temporaries.  The setting lasts as long as
+    the process.
+
+    Returns
+    -------
+    bool
+        True where it applies (Linux with glibc, the first call and every
+        later one); False elsewhere, where nothing changes.
+    """
+    global _reusing
+    if _reusing is None:
+        _reusing = False
+        if sys.platform.startswith("linux"):
+            try:
+                libc = ctypes.CDLL(None)
+            except OSError:
+                return False
+            if not (hasattr(libc, "gnu_get_libc_version") and hasattr(libc, "mallopt")):
+                return False  # not glibc (musl's mallopt does nothing)
+            mallopt = libc.mallopt
+            mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int
+            _reusing = bool(mallopt(_M_MMAP_THRESHOLD, HEAP_REQUESTS)) and bool(mallopt(_M_TRIM_THRESHOLD, KEEP_FREE))
+    return _reusing
 
 
 def format_bytes(n: float) -> str:

@@ -32,6 +32,7 @@ import numpy as np
 from ..errors import ModelError, UnstableSpinWarning, ValidityWarning
 from ..progress import Progress, report
 from ..quantities import METRIC_NAMES
+from ..resources import reuse_freed_memory
 from ..scenario import Scenario
 from ..trajectory import metrics_from_state
 from .executor import Executor, LocalExecutor, as_executor
@@ -190,7 +191,14 @@ def run_chunk(plan: Plan, index: int, keep_inputs: bool = False, screen: Screen 
     ModelError
         If a case's metrics are not finite (an unstable spin that overflowed);
         the message gives the first such case.
+
+    Notes
+    -----
+    The process's C allocator is first told to reuse the memory the
+    kernels free (:func:`spinaxis.resources.reuse_freed_memory`): without
+    it every chunk faults its temporaries in again, page by page.
     """
+    reuse_freed_memory()
     deltas, redrawn = sample_chunk(plan, index)
     start, stop = plan.chunk_bounds(index)
     metrics, unstable, candidate = _closed_form_metrics(plan, deltas, stop - start, screen)
