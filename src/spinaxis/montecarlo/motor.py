@@ -29,9 +29,14 @@ if TYPE_CHECKING:
 
 __all__ = ["PREDICTOR", "PREDICTOR_ACCURACY", "SUB_CASES", "case_burn", "end_body"]
 
-#: Cases per call of the burn predictor (:func:`spinaxis.burn.final_state`):
-#: its nodal temporaries then stay in the processor's cache.
-SUB_CASES = 2048
+#: Cases per call of the burn predictor (:func:`spinaxis.burn.final_state`).
+#: Measured on the default burn (one thread, 2-core machine, the allocator
+#: reusing freed memory: :func:`spinaxis.resources.reuse_freed_memory`),
+#: per case: 8.4 us at 2048, 7.6 us at 3072, 7.4 us at 4096, and 50 to
+#: 60 us at 6144 and 8192, where the predictor's Chebyshev products
+#: ``(cases, 10) @ (10, 10)`` grow past the size at which OpenBLAS spreads
+#: them over threads.
+SUB_CASES = 4096
 
 #: Settings of the burn predictor in a dispersion study: 5 Chebyshev nodes
 #: per interval and two adiabatic terms after the leading one, without the
