@@ -288,6 +288,44 @@ def _threads(executor: Any) -> int:
     return 0 if hasattr(executor, "client") else 1
 
 
+class _Summaries:
+    """The statistics of every metric, computed while the body of a ``with`` runs.
+
+    With more than one thread of this process in use (``threads``), or none
+    (the chunks ran on a cluster), the metrics' statistics (a sort of every
+    metric) run on threads of their own while the validity count is
+    confirmed, and ``result`` is ready when the block ends; with one thread
+    they are computed after it, so that a one-thread study stays on one
+    thread.  The numbers are :func:`spinaxis.montecarlo.statistics` of each
+    metric either way."""
+
+    def __init__(self, metrics: dict[str, np.ndarray], threads: int) -> None:
+        self._metrics = metrics
+        self._workers = 0 if threads == 1 else min(max(threads, 1), len(metrics))
+        self._pool: Any = None
+        self._futures: dict[str, Any] = {}
+        self.result: dict[str, Any] = {}
+
+    def __enter__(self) -> _Summaries:
+        if self._workers:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(self._workers)
+            self._futures = {name: self._pool.submit(statistics, values) for name, values in self._metrics.items()}
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._pool is None:
+            if exc[0] is None:
+                self.result = {name: statistics(values) for name, values in self._metrics.items()}
+            return
+        try:
+            if exc[0] is None:
+                self.result = {name: future.result() for name, future in self._futures.items()}
+        finally:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+
+
 def run_plan(
     plan: Plan,
     *,
@@ -347,7 +385,8 @@ def run_plan(
         done += stop - start
         report(progress, "cases", done, plan.cases)
     wall_time_s = time.perf_counter() - t_start
-    validity = count_flagged(plan, screen, candidates, executor=executor, progress=progress)
+    with _Summaries(metrics, _threads(executor)) as summary:
+        validity = count_flagged(plan, screen, candidates, executor=executor, progress=progress)
     validity = replace(validity, wall_time_s=validity.wall_time_s + (t_start - t_screen))
     return MonteCarloResult(
         plan=plan,
@@ -355,7 +394,7 @@ def run_plan(
         deltas=deltas,
         redrawn=redrawn,
         unstable=unstable,
-        summary={name: statistics(metrics[name]) for name in METRIC_NAMES},
+        summary=summary.result,
         wall_time_s=wall_time_s,
         executor=getattr(executor, "description", type(executor).__name__),
         validity=validity,
