@@ -8,7 +8,7 @@ dispersions (``spinaxis.example_scenario("constant-mass")``, seed 1):
    end (sampling with the per-chunk streams, closed form, metrics,
    statistics), as cases per second, on the threads of the default run (one
    per CPU) and on one thread, with a breakdown of where the single-thread
-   time goes.  Goal: at least 1e6 cases/s.
+   time goes.  Goal: at least 1.2e6 cases/s.
 2. **The same cases on a 2-worker ``dask.distributed`` LocalCluster**
    (processes, one thread each, as ``--workers 2`` starts it:
    :meth:`spinaxis.montecarlo.dask.DaskExecutor.local`), after one warm-up
@@ -29,7 +29,7 @@ tilt dispersed by default):
    truth spot-check (the burning truth) for the accuracy; one timed run each
    (:data:`BURN_REPEATS`), the breakdown on the first
    :data:`BURN_BREAKDOWN_CASES` cases.  Goals: at most
-   5x the cost per case of the constant-mass run (one thread each), and at
+   3x the cost per case of the constant-mass run (one thread each), and at
    least 1e4x cheaper per case than the burning truth model
    (:func:`spinaxis.truth.propagate_schedule` with ``burn=``, as in 3).
 
@@ -86,10 +86,10 @@ SEED = 1
 
 #: Goals: closed-form cases per second in one process, and how much cheaper a
 #: closed-form case is than a truth-model case (both on one thread).
-CASES_PER_S_GOAL = 1e6
+CASES_PER_S_GOAL = 1.2e6
 TRUTH_RATIO_GOAL = 1e4
 #: Goal: a burning case costs at most this many constant-mass cases (one thread).
-BURN_COST_GOAL = 5.0
+BURN_COST_GOAL = 3.0
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "montecarlo.json"
 

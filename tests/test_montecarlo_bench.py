@@ -104,8 +104,8 @@ def test_goals_follow_the_measurements_and_the_report_says_so(quick) -> None:
     out, data = quick
     goals = data["goals"]
     assert list(goals) == ["cases_per_s", "truth_ratio", "burn_cost_ratio", "burn_truth_ratio"]
-    assert goals["cases_per_s"]["goal"] == 1e6 and goals["truth_ratio"]["goal"] == 1e4
-    assert goals["burn_cost_ratio"]["goal"] == 5.0 and goals["burn_truth_ratio"]["goal"] == 1e4
+    assert goals["cases_per_s"]["goal"] == 1.2e6 and goals["truth_ratio"]["goal"] == 1e4
+    assert goals["burn_cost_ratio"]["goal"] == 3.0 and goals["burn_truth_ratio"]["goal"] == 1e4
     assert goals["cases_per_s"]["measured"] == data["in_process"]["cases_per_s"]
     assert goals["truth_ratio"]["measured"] == data["truth"]["ratio"]
     assert goals["burn_cost_ratio"]["measured"] == data["burn"]["cost_ratio_vs_constant_mass"]
