@@ -224,15 +224,16 @@ def _split_nutation(t, z, nutation):
     rates = np.median(np.broadcast_to(np.asarray(nutation, dtype=float), z.shape), axis=0)
     widths = np.array([_window(float(rate), step, n) for rate in np.ravel(rates)]).reshape(np.shape(rates))
     sums = np.concatenate((np.zeros_like(z[:1]), np.cumsum(z, axis=0)))
-    forced = np.empty_like(z)
-    for width in np.unique(widths):
-        width = int(width)
+    if widths.size == 1 or np.all(widths == widths.flat[0]):
+        width = int(widths.flat[0])
         lo = np.clip(np.arange(n) - width // 2, 0, n - width)
-        if widths.size == 1 or np.all(widths == width):
-            forced = (sums[lo + width] - sums[lo]) / width
-            break
-        cases = widths == width
-        forced[:, cases] = (sums[lo + width][:, cases] - sums[lo][:, cases]) / width
+        forced = (sums[lo + width] - sums[lo]) / width
+    else:  # each case its own window: the same sums, gathered per case
+        flat = sums.reshape(n + 1, -1)
+        per_case = widths.reshape(-1)
+        lo = np.clip(np.arange(n)[:, None] - per_case // 2, 0, n - per_case)
+        high = np.take_along_axis(flat, lo + per_case, axis=0)
+        forced = ((high - np.take_along_axis(flat, lo, axis=0)) / per_case).reshape(z.shape)
     return forced, np.abs(z - forced)
 
 
@@ -241,21 +242,26 @@ def _window(rate, step, n):
     return int(np.clip(round(2.0 * np.pi / rate / step) if rate > 0 and step > 0 else n, 1, n))
 
 
-def _dropped_kinematics(p, r, psi, phi):
+def _angles(psi, phi):
+    """``cos(phi), sin(phi), cos(psi), sin(psi)``, shared by the dropped kinematics and rotation."""
+    return np.cos(phi), np.sin(phi), np.cos(psi), np.sin(psi)
+
+
+def _dropped_kinematics(p, r, psi, phi, trig=None):
     """Exact minus linear ``psi'``, ``phi'``, ``theta'`` of seed eq. (5)."""
-    cf, sf, cp, sp = np.cos(phi), np.sin(phi), np.cos(psi), np.sin(psi)
+    cf, sf, cp, sp = _angles(psi, phi) if trig is None else trig
     axial = r * cf - p * sf
     n_psi = p * (cf - 1.0) + r * (sf - phi)
     n_phi = -axial * sp / cp + r * psi
     return n_psi + 1j * n_phi, axial / cp - r
 
 
-def _dropped_rotation(psi, phi, theta, force):
+def _dropped_rotation(psi, phi, theta, force, trig=None):
     """Exact minus first-order rotation (seed eq. (12)) of the body force, N.
 
     Returns the transverse part as ``a1 + i a2`` and the axial part."""
     f1, f2, f3 = force
-    cf, sf, cp, sp = np.cos(phi), np.sin(phi), np.cos(psi), np.sin(psi)
+    cf, sf, cp, sp = _angles(psi, phi) if trig is None else trig
     ct, st = np.cos(theta), np.sin(theta)
     exact1 = (ct * cf - st * sp * sf) * f1 - st * cp * f2 + (ct * sf + st * sp * cf) * f3
     exact2 = (st * cf + ct * sp * sf) * f1 + ct * cp * f2 + (st * sf - ct * sp * cf) * f3
@@ -313,7 +319,8 @@ def estimate(t, states, inertia, force, mass, *, lam=0.0, threshold: float = THR
     rate_error = np.maximum.accumulate(free, axis=0) * phase_error + np.abs(forced) * shift
 
     # Attitude: the dropped kinematics through the linear attitude equation.
-    dropped, theta_dropped = _dropped_kinematics(p, r, psi, phi)
+    trig = _angles(psi, phi)
+    dropped, theta_dropped = _dropped_kinematics(p, r, psi, phi, trig)
     turn = np.exp(1j * theta)
     carried = _cumulative(turn * dropped, t)  # e^{i theta} dGamma, signed
     # A rate error oscillates with the nutation (frequency Omega in the body),
@@ -328,7 +335,7 @@ def estimate(t, states, inertia, force, mass, *, lam=0.0, threshold: float = THR
 
     # Velocity: the dropped rotation plus the attitude and spin-angle errors
     # carried through the linear rotation.
-    rotation_w, rotation_3 = _dropped_rotation(psi, phi, theta, (f1, f2, f3))
+    rotation_w, rotation_3 = _dropped_rotation(psi, phi, theta, (f1, f2, f3), trig)
     f_c = f1 + 1j * f2
     tilt = psi + 1j * phi
     gamma_error = np.conj(turn) * carried
