@@ -429,3 +429,23 @@ def test_kernel_refuses_non_finite_results():
         warnings.simplefilter("ignore")
         with pytest.raises(ModelError, match="overflowed"):
             analytic.final_state(REF_STATE, (10.0, 30.0, 25.0, 0.0, 100.0), [(0.0, 1e4, REF_LOAD)])
+
+
+@pytest.mark.parametrize("segments", [1, 3])
+def test_a_schedule_without_positions_gives_the_same_rates_angles_and_velocities(segments):
+    # positions=False leaves out the displacements only: the nine other components are the
+    # same numbers, over one segment and chained over several, for an array of bodies.
+    rng = np.random.default_rng(5)
+    body = (1000.0, 1000.0 + rng.normal(0.0, 10.0, 7), 1600.0, 1.5, 1200.0)
+    state0 = (0.01, 0.005, 6.28, 0.001, -0.002, 0.3, 1.0, 2.0, 3.0, 10.0, 20.0, 30.0)
+    edges = np.linspace(0.0, 30.0, segments + 1)
+    schedule = [
+        (a, b, (18.0 + k, -2.0, 0.0, 42.0, 5.0 * k, 12000.0)) for k, (a, b) in enumerate(zip(edges[:-1], edges[1:]))
+    ]
+    t = np.linspace(0.0, 30.0, 301)
+    full = analytic.propagate_schedule(state0, body, schedule, t)
+    lean = analytic.propagate_schedule(state0, body, schedule, t, positions=False)
+    for i in range(9):
+        np.testing.assert_array_equal(lean[i], full[i], err_msg=STATE_NAMES[i])
+    assert lean[9] is None and lean[10] is None and lean[11] is None
+    assert full[9].shape == (301, 7)

@@ -693,7 +693,7 @@ def _no_second_order(second_order):
 
 
 def propagate_schedule(
-    state0, body, schedule, t, *, second_order=False, warn=True, burn=None, subdivide=1, report=None
+    state0, body, schedule, t, *, second_order=False, warn=True, burn=None, subdivide=1, report=None, positions=True
 ):
     """Closed-form trajectory under piecewise-constant loads.
 
@@ -727,6 +727,10 @@ def propagate_schedule(
         If given, receives ``"intervals"`` (the subdivision used) and
         ``"truncation"`` (the burn predictor's truncation estimate, 0 for
         the constant-coefficient closed form).
+    positions : bool, optional
+        If False, skip the displacements and return None for them (see
+        :func:`propagate`); the constant-coefficient closed form only (the
+        burn predictor always gives them).
 
     Returns
     -------
@@ -786,19 +790,20 @@ def propagate_schedule(
     if len(schedule) == 1:
         # One segment: no selection or copy into the output arrays.
         tau = (t - schedule[0][0]).reshape((-1,) + (1,) * len(param_shape))
-        vals = propagate(state, body, schedule[0][2], tau, second_order=second_order)
-        return _checked(np.broadcast_to(v, t.shape + param_shape) for v in vals)
-    out = [np.empty(t.shape + param_shape) for _ in range(12)]
+        vals = propagate(state, body, schedule[0][2], tau, second_order=second_order, positions=positions)
+        return _checked(None if v is None else np.broadcast_to(v, t.shape + param_shape) for v in vals)
+    out = [np.empty(t.shape + param_shape) if positions or i < 9 else None for i in range(12)]
     for k, (t0, t1, load) in enumerate(schedule):
         last = k == len(schedule) - 1
         sel = (t >= t0) & ((t < t1) | last) if k > 0 else (t < t1) | last
         if np.any(sel):
             tau = (t[sel] - t0).reshape((-1,) + (1,) * len(param_shape))
-            vals = propagate(state, body, load, tau, second_order=second_order)
-            for i in range(12):
+            vals = propagate(state, body, load, tau, second_order=second_order, positions=positions)
+            for i in range(12 if positions else 9):
                 out[i][sel] = np.broadcast_to(vals[i], (int(sel.sum()),) + param_shape)
         if not last:
-            state = tuple(np.asarray(x) for x in propagate(state, body, load, t1 - t0, second_order=second_order))
+            end = propagate(state, body, load, t1 - t0, second_order=second_order, positions=positions)
+            state = tuple(None if x is None else np.asarray(x) for x in end)
     return _checked(out)
 
 

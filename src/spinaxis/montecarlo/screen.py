@@ -319,7 +319,10 @@ def _batch_fractions(plan: Plan, deltas: dict[str, np.ndarray]) -> np.ndarray | 
     t = validity_times(plan)
     try:
         with np.errstate(over="ignore", invalid="ignore"):
-            states = analytic.propagate_schedule(cases.state0, cases.body, cases.schedule, t, warn=False)
+            # The estimate reads no displacement: skip it (a third of the trajectory).
+            states = analytic.propagate_schedule(
+                cases.state0, cases.body, cases.schedule, t, warn=False, positions=False
+            )
     except ModelError:
         return None
     nominal = loads_at(plan.schedule, t)
