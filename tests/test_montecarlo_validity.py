@@ -18,6 +18,7 @@ from spinaxis import montecarlo as mc
 from spinaxis.errors import ScenarioError, ValidityWarning
 from spinaxis.montecarlo import batch as mc_batch
 from spinaxis.montecarlo import screen
+from spinaxis.montecarlo.runner import nominal_screen
 from spinaxis.montecarlo.sampling import case_scalars
 from spinaxis.scenario import CONSTANT_MASS_TOML, DEFAULT_SCENARIO_TOML, Scenario, loads_scenario
 from spinaxis.validity import QUANTITIES
@@ -226,3 +227,26 @@ def test_the_screen_verdict_is_that_of_the_whole_scaled_estimate(rate_bound) -> 
     np.testing.assert_array_equal(verdict, whole)
     assert 0 < np.sum(verdict[symmetric]) < symmetric.sum()  # the cases the rates leave are screened too
     assert np.any(tilt > spinaxis.validity.TILT_LIMIT)
+
+
+@pytest.mark.parametrize(("toml", "cases", "seed"), [(WIDE, 300, 9), (DEFAULT_SCENARIO_TOML, 120, 6)])
+def test_the_screen_passes_on_every_case_its_own_estimate_flags(toml, cases, seed, monkeypatch) -> None:
+    # Brute force: every case's own trajectory estimate, one case at a time (case_validity),
+    # on seeded sets where some cases are flagged; the screen of the study's chunk must have
+    # passed each of those on to a confirmation.  On the wide constant-mass set it also
+    # leaves cases out, so the test would see one it wrongly dropped.
+    monkeypatch.setattr(screen, "CONFIRM_CASES", cases)  # the chunk hands on all its candidates
+    plan = mc.make_plan(loads_scenario(toml), cases=cases, seed=seed, chunk_cases=cases)
+    chunk = mc.run_chunk(plan, 0, keep_inputs=True, screen=nominal_screen(plan))
+    candidate = np.zeros(cases, dtype=bool)
+    candidate[chunk.candidates.cases] = True
+    assert chunk.candidates.count == candidate.sum()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        flagged = np.array(
+            [bool(screen.case_validity(plan, case_scalars(plan, k, chunk.deltas)).flagged) for k in range(cases)]
+        )
+    assert flagged.any()
+    assert np.all(candidate[flagged]), np.flatnonzero(flagged & ~candidate)
+    if toml is WIDE:
+        assert not candidate.all()
