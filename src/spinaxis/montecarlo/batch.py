@@ -55,7 +55,9 @@ __all__ = ["burn_fractions", "burn_trajectories"]
 _FORCES = ("f1", "f2", "f3")
 
 #: Grid times sampled per call of the burn predictor's sampler (:func:`_sample`).
-SAMPLES = 512
+#: Measured on 50 cases of the default burn: 0.20 s at 512, 0.17 s at 1024,
+#: 0.34 s at 2048 (where the sampler's product goes to OpenBLAS threads).
+SAMPLES = 1024
 
 
 def _cases(value: Any, n: int) -> np.ndarray:
@@ -223,7 +225,7 @@ def _sample(adiabatic, coef, start, t, a, b, last, out, k) -> None:
     nodes) @ (nodes, columns)`` then stays below the size at which OpenBLAS
     spreads a product over threads, which on a loaded machine costs a
     hundred times more than the product itself (measured: 20 ms against
-    0.08 ms for 2300 times)."""
+    0.08 ms for 2300 times of 10 nodes and 36 columns)."""
     sel = np.flatnonzero((t >= a) & ((t < b) | last))
     for lo in range(0, sel.size, SAMPLES):
         part = sel[lo : lo + SAMPLES]
