@@ -16,8 +16,12 @@ import spinaxis
 from spinaxis import cli
 from spinaxis import montecarlo as mc
 from spinaxis.errors import ScenarioError, ValidityWarning
+from spinaxis.montecarlo import batch as mc_batch
 from spinaxis.montecarlo import screen
+from spinaxis.montecarlo.runner import nominal_screen
+from spinaxis.montecarlo.sampling import case_scalars
 from spinaxis.scenario import CONSTANT_MASS_TOML, DEFAULT_SCENARIO_TOML, Scenario, loads_scenario
+from spinaxis.validity import QUANTITIES
 
 #: The constant-mass example with wide transverse rates (up to a few percent
 #: of the spin) and its inertias kept at nominal: some cases leave the
@@ -163,3 +167,86 @@ def test_the_screen_scales_the_nominal_estimate_by_the_endpoint_bounds() -> None
     asymmetric = (1000.0, 1100.0, 1600.0, 0.0, 1200.0)
     assert np.all(np.isinf(s.scaled(state0, final, asymmetric, plan.duration)))  # a zero nominal bound cannot scale
     assert np.all(s.candidates(state0, final, asymmetric, plan.duration))
+
+
+#: Burning and spin-changing studies whose confirmations go through the burn predictor: the
+#: default burn (its burn time dispersed: every case has its own thrust table), the same with
+#: one table for all, and the constant-mass example with an axial torque (no motor).
+CHANGING = {
+    "burn": DEFAULT_SCENARIO_TOML,
+    "one table": DEFAULT_SCENARIO_TOML + "[dispersions]\nburn_time = 0.0\n",
+    "axial torque": CONSTANT_MASS_TOML.replace("torque = [18.0, 0.0, 0.0]", "torque = [18.0, 0.0, 5.0]"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(CHANGING))
+def test_a_batch_of_burning_estimates_is_each_case_own(name) -> None:
+    # The batched evaluation (spinaxis.montecarlo.batch) against case_validity case by case
+    # (the burn predictor on one case, then its estimate), on seeded cases; one case is
+    # given almost no spin, where the burning series diverges and the estimate is infinite.
+    plan = mc.make_plan(loads_scenario(CHANGING[name]), cases=24, seed=5, chunk_cases=24)
+    assert plan.changing
+    deltas, _ = mc.sample_chunk(plan, 0)
+    if plan.motor is not None:
+        deltas["r"] = np.where(np.arange(24) == 7, 0.01 - plan.state0[2], deltas.get("r", 0.0))
+    reference = np.array(
+        [
+            [float(getattr(screen.case_validity(plan, case_scalars(plan, k, deltas)), q)) for q in QUANTITIES]
+            for k in range(24)
+        ]
+    )
+    batch = mc_batch.burn_fractions(plan, deltas)
+    assert batch.shape == (24, 3)
+    np.testing.assert_allclose(batch, reference, rtol=1e-8, atol=0.0)
+    if plan.motor is not None:
+        assert np.all(np.isinf(batch[7])) and np.all(np.isfinite(np.delete(batch, 7, axis=0)))
+    # confirm() takes the batch path and reports the same numbers per case.
+    confirmations = screen.confirm(plan, tuple(range(24)), deltas)
+    np.testing.assert_allclose([c.fractions for c in confirmations], reference, rtol=1e-8, atol=0.0)
+
+
+@pytest.mark.parametrize("rate_bound", [0.0, 1e-9])
+def test_the_screen_verdict_is_that_of_the_whole_scaled_estimate(rate_bound) -> None:
+    # candidates() scales the rates first and forms the whole endpoint bound only for the cases
+    # they leave: its verdict must be the scaled estimate's over all three quantities, case by
+    # case.  Half the cases are symmetric (no rate bound), half not; a degenerate nominal rate
+    # bound (0, a symmetric nominal body) makes every asymmetric case a candidate on its rates.
+    sc = loads_scenario(CONSTANT_MASS_TOML + "[dispersions]\nrates = [0.02, 0.02, 0.0]\nangles = [0.2, 0.2, 0.0]\n")
+    plan = mc.make_plan(sc, cases=4000, seed=11, chunk_cases=4000)
+    deltas, _ = mc.sample_chunk(plan, 0)
+    symmetric = np.arange(4000) % 2 == 0
+    deltas["D2"] = np.where(symmetric, deltas["D1"], deltas["D2"])
+    cases = mc.case_inputs(plan, deltas)
+    final = spinaxis.analytic.final_state(cases.state0, cases.body, cases.schedule, positions=False, check=False)
+    s = screen.Screen(nominal=(1e-4, 2e-3, 1e-4), bound=(rate_bound, 1e3, 1.0), threshold=0.01)
+    verdict = s.candidates(cases.state0, final, cases.body, plan.duration)
+    tilt = np.hypot(cases.state0[3], cases.state0[4])
+    whole = (s.scaled(cases.state0, final, cases.body, plan.duration) > screen.SCREEN_FRACTION * 0.01) | (
+        tilt > spinaxis.validity.TILT_LIMIT
+    )
+    np.testing.assert_array_equal(verdict, whole)
+    assert 0 < np.sum(verdict[symmetric]) < symmetric.sum()  # the cases the rates leave are screened too
+    assert np.any(tilt > spinaxis.validity.TILT_LIMIT)
+
+
+@pytest.mark.parametrize(("toml", "cases", "seed"), [(WIDE, 300, 9), (DEFAULT_SCENARIO_TOML, 120, 6)])
+def test_the_screen_passes_on_every_case_its_own_estimate_flags(toml, cases, seed, monkeypatch) -> None:
+    # Brute force: every case's own trajectory estimate, one case at a time (case_validity),
+    # on seeded sets where some cases are flagged; the screen of the study's chunk must have
+    # passed each of those on to a confirmation.  On the wide constant-mass set it also
+    # leaves cases out, so the test would see one it wrongly dropped.
+    monkeypatch.setattr(screen, "CONFIRM_CASES", cases)  # the chunk hands on all its candidates
+    plan = mc.make_plan(loads_scenario(toml), cases=cases, seed=seed, chunk_cases=cases)
+    chunk = mc.run_chunk(plan, 0, keep_inputs=True, screen=nominal_screen(plan))
+    candidate = np.zeros(cases, dtype=bool)
+    candidate[chunk.candidates.cases] = True
+    assert chunk.candidates.count == candidate.sum()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        flagged = np.array(
+            [bool(screen.case_validity(plan, case_scalars(plan, k, chunk.deltas)).flagged) for k in range(cases)]
+        )
+    assert flagged.any()
+    assert np.all(candidate[flagged]), np.flatnonzero(flagged & ~candidate)
+    if toml is WIDE:
+        assert not candidate.all()

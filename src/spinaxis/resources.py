@@ -14,13 +14,20 @@ Sizes in messages are written by :func:`dask.utils.format_bytes`.
 When the machine will not say how much memory is available or free on a
 disk, the check is not made and a :class:`~spinaxis.errors.ResourceCheckWarning`
 says what could not be read: no size is assumed.
+
+:func:`reuse_freed_memory` is about time rather than room: it lets the C
+allocator reuse the memory numpy frees instead of handing it back to the
+system, which a study's many large temporaries would otherwise fault in
+again, page by page, in every chunk.
 """
 
 from __future__ import annotations
 
+import ctypes
 import os
 import re
 import shutil
+import sys
 import warnings
 from pathlib import Path
 
@@ -29,12 +36,15 @@ from .errors import ResourceCheckWarning, ScenarioError
 __all__ = [
     "BYTES_PER_SAMPLE",
     "CSV_BYTES_PER_SAMPLE",
+    "HEAP_REQUESTS",
+    "KEEP_FREE",
     "MEMORY_SHARE",
     "available_memory",
     "check_disk",
     "check_memory",
     "memory_limit",
     "parse_size",
+    "reuse_freed_memory",
 ]
 
 #: Share of the available memory one run may plan to use.
@@ -50,6 +60,60 @@ CSV_BYTES_PER_SAMPLE = 13 * 24
 
 #: A number with a bare binary suffix letter (``2G``, ``1.5 m``).
 _BARE_SUFFIX = re.compile(r"^\s*([0-9.]+(?:[eE][+-]?[0-9]+)?)\s*([KMGT])\s*$", re.IGNORECASE)
+
+#: Requests below this many bytes come from the C allocator's heap instead of
+#: a mapping of their own (glibc's ``M_MMAP_THRESHOLD``), after
+#: :func:`reuse_freed_memory`.
+HEAP_REQUESTS = 4 * 2**20
+
+#: Free memory the C heap keeps at its top before it returns any to the
+#: system, bytes (glibc's ``M_TRIM_THRESHOLD``), after
+#: :func:`reuse_freed_memory`: above the temporaries of one Monte Carlo chunk
+#: of 32768 constant-mass cases (48 MiB, :data:`spinaxis.montecarlo.runner.CHUNK_BYTES_PER_CASE`).
+KEEP_FREE = 64 * 2**20
+
+#: glibc's ``mallopt`` parameters.
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+
+_reusing: bool | None = None
+
+
+def reuse_freed_memory() -> bool:
+    """Let the C allocator reuse the memory numpy frees (glibc), once per process.
+
+    numpy takes every large temporary from the C allocator.  With glibc's
+    defaults a block of a few hundred kB is mapped on its own and unmapped
+    when freed, or trimmed off the top of the heap, so the next temporary of
+    the same size faults in fresh zeroed pages.  In the Monte Carlo's closed
+    form that was 12 000 page faults per chunk of 32768 cases and two thirds
+    of its time (measured on the 2-core machine: 55 ms per chunk, 17 ms
+    without the faults).  After this call, requests below
+    :data:`HEAP_REQUESTS` come from the heap, and the heap gives memory back
+    to the system only beyond :data:`KEEP_FREE` free at its top: the process
+    keeps up to that much freed memory per allocator arena (one per thread
+    that allocates) for its next temporaries.  The setting lasts as long as
+    the process.
+
+    Returns
+    -------
+    bool
+        True where it applies (Linux with glibc, the first call and every
+        later one); False elsewhere, where nothing changes.
+    """
+    global _reusing
+    if _reusing is None:
+        _reusing = False
+        if sys.platform.startswith("linux"):
+            try:
+                libc = ctypes.CDLL(None)
+            except OSError:
+                return False
+            if not (hasattr(libc, "gnu_get_libc_version") and hasattr(libc, "mallopt")):
+                return False  # not glibc (musl's mallopt does nothing)
+            mallopt = libc.mallopt
+            mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int
+            _reusing = bool(mallopt(_M_MMAP_THRESHOLD, HEAP_REQUESTS)) and bool(mallopt(_M_TRIM_THRESHOLD, KEEP_FREE))
+    return _reusing
 
 
 def _format(n: float) -> str:

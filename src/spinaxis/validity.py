@@ -69,6 +69,7 @@ __all__ = [
     "check_initial",
     "estimate",
     "endpoint_bound",
+    "endpoint_rates",
     "of_run",
     "warn",
 ]
@@ -213,34 +214,54 @@ def _split_nutation(t, z, nutation):
     The running mean of ``z`` over one nutation period is its quasi-static
     part; what is left turns at the nutation frequency.  A spin error moves
     the phase of that free part (it accumulates) and the forced part only by
-    the change of the frequency (it does not)."""
+    the change of the frequency (it does not).  With several cases (the
+    trailing axes) each takes the period of its own median nutation rate,
+    as it would alone."""
     n = z.shape[0]
     if n < 3:
         return z, np.abs(z)
-    rate = float(np.median(np.asarray(nutation)))
     step = float(t[-1] - t[0]) / (n - 1)
-    width = int(np.clip(round(2.0 * np.pi / rate / step) if rate > 0 and step > 0 else n, 1, n))
+    rates = np.median(np.broadcast_to(np.asarray(nutation, dtype=float), z.shape), axis=0)
+    widths = np.array([_window(float(rate), step, n) for rate in np.ravel(rates)]).reshape(np.shape(rates))
     sums = np.concatenate((np.zeros_like(z[:1]), np.cumsum(z, axis=0)))
-    lo = np.clip(np.arange(n) - width // 2, 0, n - width)
-    forced = (sums[lo + width] - sums[lo]) / width
+    if widths.size == 1 or np.all(widths == widths.flat[0]):
+        width = int(widths.flat[0])
+        lo = np.clip(np.arange(n) - width // 2, 0, n - width)
+        forced = (sums[lo + width] - sums[lo]) / width
+    else:  # each case its own window: the same sums, gathered per case
+        flat = sums.reshape(n + 1, -1)
+        per_case = widths.reshape(-1)
+        lo = np.clip(np.arange(n)[:, None] - per_case // 2, 0, n - per_case)
+        high = np.take_along_axis(flat, lo + per_case, axis=0)
+        forced = ((high - np.take_along_axis(flat, lo, axis=0)) / per_case).reshape(z.shape)
     return forced, np.abs(z - forced)
 
 
-def _dropped_kinematics(p, r, psi, phi):
+def _window(rate, step, n):
+    """Samples in one nutation period of ``rate`` (rad/s) at ``step`` (s), between 1 and ``n``."""
+    return int(np.clip(round(2.0 * np.pi / rate / step) if rate > 0 and step > 0 else n, 1, n))
+
+
+def _angles(psi, phi):
+    """``cos(phi), sin(phi), cos(psi), sin(psi)``, shared by the dropped kinematics and rotation."""
+    return np.cos(phi), np.sin(phi), np.cos(psi), np.sin(psi)
+
+
+def _dropped_kinematics(p, r, psi, phi, trig=None):
     """Exact minus linear ``psi'``, ``phi'``, ``theta'`` of seed eq. (5)."""
-    cf, sf, cp, sp = np.cos(phi), np.sin(phi), np.cos(psi), np.sin(psi)
+    cf, sf, cp, sp = _angles(psi, phi) if trig is None else trig
     axial = r * cf - p * sf
     n_psi = p * (cf - 1.0) + r * (sf - phi)
     n_phi = -axial * sp / cp + r * psi
     return n_psi + 1j * n_phi, axial / cp - r
 
 
-def _dropped_rotation(psi, phi, theta, force):
+def _dropped_rotation(psi, phi, theta, force, trig=None):
     """Exact minus first-order rotation (seed eq. (12)) of the body force, N.
 
     Returns the transverse part as ``a1 + i a2`` and the axial part."""
     f1, f2, f3 = force
-    cf, sf, cp, sp = np.cos(phi), np.sin(phi), np.cos(psi), np.sin(psi)
+    cf, sf, cp, sp = _angles(psi, phi) if trig is None else trig
     ct, st = np.cos(theta), np.sin(theta)
     exact1 = (ct * cf - st * sp * sf) * f1 - st * cp * f2 + (ct * sf + st * sp * cf) * f3
     exact2 = (st * cf + ct * sp * sf) * f1 + ct * cp * f2 + (st * sf - ct * sp * cf) * f3
@@ -298,7 +319,8 @@ def estimate(t, states, inertia, force, mass, *, lam=0.0, threshold: float = THR
     rate_error = np.maximum.accumulate(free, axis=0) * phase_error + np.abs(forced) * shift
 
     # Attitude: the dropped kinematics through the linear attitude equation.
-    dropped, theta_dropped = _dropped_kinematics(p, r, psi, phi)
+    trig = _angles(psi, phi)
+    dropped, theta_dropped = _dropped_kinematics(p, r, psi, phi, trig)
     turn = np.exp(1j * theta)
     carried = _cumulative(turn * dropped, t)  # e^{i theta} dGamma, signed
     # A rate error oscillates with the nutation (frequency Omega in the body),
@@ -313,7 +335,7 @@ def estimate(t, states, inertia, force, mass, *, lam=0.0, threshold: float = THR
 
     # Velocity: the dropped rotation plus the attitude and spin-angle errors
     # carried through the linear rotation.
-    rotation_w, rotation_3 = _dropped_rotation(psi, phi, theta, (f1, f2, f3))
+    rotation_w, rotation_3 = _dropped_rotation(psi, phi, theta, (f1, f2, f3), trig)
     f_c = f1 + 1j * f2
     tilt = psi + 1j * phi
     gamma_error = np.conj(turn) * carried
@@ -359,30 +381,59 @@ def endpoint_bound(state0, state1, body, duration, *, threshold: float = THRESHO
     """
     a = [np.asarray(x, dtype=float) for x in state0[:9]]
     b = [np.asarray(x, dtype=float) for x in state1[:9]]
-    d1, d2, d3 = (np.asarray(x, dtype=float) for x in body[:3])
     tilt = np.fmax(np.hypot(a[3], a[4]), np.hypot(b[3], b[4]))
-    rate = np.fmax(np.hypot(a[0], a[1]), np.hypot(b[0], b[1]))
+    rate, rate_error = _endpoint_rate_error(a, b, body, duration)
     spin = np.fmax(np.abs(a[2]), np.abs(b[2]))
     dropped = (rate * tilt**2 + spin * tilt**3) * duration
-    spin_error = np.abs(d2 - d1) / d3 * rate**2 * duration
-    rate_error = rate * np.abs((d3 - d1) / d1) * spin_error * duration
     attitude_error = dropped + rate_error * duration
-
-    def ratio(error, change):
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(change > 0, error / np.where(change > 0, change, 1.0), np.where(error > 0, np.inf, 0.0))
-
     change_v = np.hypot(b[6] - a[6], b[7] - a[7])
     change_3 = np.abs(b[8] - a[8])
     accel = np.abs(change_3) / np.where(duration > 0, duration, 1.0)  # mean axial acceleration, m/s^2
     velocity_error = accel * (attitude_error + tilt**2) * duration
     return Validity(
-        rates=ratio(rate_error, np.hypot(b[0] - a[0], b[1] - a[1])),
-        attitude=ratio(attitude_error, np.hypot(b[3] - a[3], b[4] - a[4])),
-        velocity=np.fmax(ratio(velocity_error, change_v), ratio(velocity_error * tilt, change_3)),
+        rates=_ratio(rate_error, np.hypot(b[0] - a[0], b[1] - a[1])),
+        attitude=_ratio(attitude_error, np.hypot(b[3] - a[3], b[4] - a[4])),
+        velocity=np.fmax(_ratio(velocity_error, change_v), _ratio(velocity_error * tilt, change_3)),
         threshold=float(threshold),
         method="endpoints",
     )
+
+
+def endpoint_rates(state0, state1, body, duration):
+    """The ``rates`` of :func:`endpoint_bound` alone (its other quantities are not formed).
+
+    Parameters
+    ----------
+    state0, state1 : sequence of 12
+        States at the start and the end (arrays over the cases).
+    body : sequence of 5
+        ``D1, D2, D3, lam, mass``.
+    duration : float
+        Length of the run, s.
+
+    Returns
+    -------
+    ndarray
+        Fraction of the motion of the rates, per case.
+    """
+    a = [np.asarray(x, dtype=float) for x in state0[:2]]
+    b = [np.asarray(x, dtype=float) for x in state1[:2]]
+    _, rate_error = _endpoint_rate_error(a, b, body, duration)
+    return _ratio(rate_error, np.hypot(b[0] - a[0], b[1] - a[1]))
+
+
+def _endpoint_rate_error(a, b, body, duration):
+    """The largest transverse rate of the two ends and the bound of its error (:func:`endpoint_bound`)."""
+    d1, d2, d3 = (np.asarray(x, dtype=float) for x in body[:3])
+    rate = np.fmax(np.hypot(a[0], a[1]), np.hypot(b[0], b[1]))
+    spin_error = np.abs(d2 - d1) / d3 * rate**2 * duration
+    return rate, rate * np.abs((d3 - d1) / d1) * spin_error * duration
+
+
+def _ratio(error, change):
+    """``error / change``; where ``change`` is zero, infinite (or zero with no error)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(change > 0, error / np.where(change > 0, change, 1.0), np.where(error > 0, np.inf, 0.0))
 
 
 def warn(validity: Validity, *, stacklevel: int = 2) -> bool:

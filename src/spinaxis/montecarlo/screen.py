@@ -37,8 +37,9 @@ three steps.
    deviations (:func:`chunk_candidates`), and :func:`choose` takes the first
    ``k_i`` of chunk ``i``, the ``k_i`` drawn from the multivariate
    hypergeometric law of the chunks' counts: a uniform sample of all the
-   candidates, without drawing any chunk again.  Constant-mass cases are
-   estimated :data:`BATCH_CASES` at a time.
+   candidates, without drawing any chunk again.  The cases are estimated
+   :data:`BATCH_CASES` at a time, burning ones too
+   (:mod:`spinaxis.montecarlo.batch`).
 
 Why the unconfirmed candidates are sampled rather than counted by their
 scaled estimate: the endpoint bound follows the trajectory estimate only
@@ -62,7 +63,7 @@ import numpy as np
 
 from ..errors import ModelError
 from ..progress import Progress, report
-from ..validity import QUANTITIES, TILT_LIMIT, Validity, endpoint_bound, of_run
+from ..validity import QUANTITIES, TILT_LIMIT, Validity, endpoint_bound, endpoint_rates, of_run
 from ..validity import estimate as validity_estimate
 from .executor import Executor
 from .plan import Plan
@@ -86,7 +87,8 @@ __all__ = [
 
 #: Largest number of candidates confirmed by their own trajectory estimate;
 #: beyond it a sample of this size is confirmed.  A trajectory estimate costs
-#: far more than a closed-form case, so the size bounds the confirmation to a
+#: far more than a closed-form case (burning confirmations are batched,
+#: :mod:`spinaxis.montecarlo.batch`), so the size bounds the confirmation to a
 #: fraction of the closed-form run of a million cases (the timings are in
 #: docs/benchmarks.md, "The Monte Carlo").
 CONFIRM_CASES = 200
@@ -95,8 +97,8 @@ CONFIRM_CASES = 200
 #: the threshold.
 SCREEN_FRACTION = 1.0 / 3.0
 
-#: Constant-mass cases whose trajectory estimates are evaluated together
-#: (their trajectories take ``validity_samples`` x 12 x 8 bytes each).
+#: Cases whose trajectory estimates are evaluated together (their
+#: trajectories take ``validity_samples`` x 12 x 8 bytes each).
 BATCH_CASES = 50
 
 _FORCES = ("f1", "f2", "f3")
@@ -228,15 +230,19 @@ class Screen:
         n = max(np.size(state0[0]), np.size(final[0]), 1)
         worst = np.zeros(n)
         for k, name in enumerate(QUANTITIES):
-            case = np.broadcast_to(np.asarray(getattr(bound, name), dtype=float), (n,))
-            nominal, reference = self.nominal[k], self.bound[k]
-            if reference > 0.0 and math.isfinite(reference):
-                with np.errstate(invalid="ignore", over="ignore"):
-                    value = nominal * (case / reference)
-            else:
-                value = np.where(case > 0.0, np.inf, nominal)
-            worst = np.fmax(worst, np.where(np.isnan(value), np.inf, value))
+            worst = np.fmax(worst, self._scale(k, getattr(bound, name), n))
         return worst
+
+    def _scale(self, k: int, case: Any, n: int) -> np.ndarray:
+        """Quantity ``k`` of the cases' endpoint bounds as a scaled estimate, shape (n,)."""
+        case = np.broadcast_to(np.asarray(case, dtype=float), (n,))
+        nominal, reference = self.nominal[k], self.bound[k]
+        if reference > 0.0 and math.isfinite(reference):
+            with np.errstate(invalid="ignore", over="ignore"):
+                value = nominal * (case / reference)
+        else:
+            value = np.where(case > 0.0, np.inf, nominal)
+        return np.where(np.isnan(value), np.inf, value)
 
     def candidates(self, state0: Any, final: Any, body: Any, duration: float) -> np.ndarray:
         """Which cases need their own trajectory estimate.
@@ -255,10 +261,30 @@ class Screen:
         ndarray of bool, shape (n,)
             Scaled estimate above :data:`SCREEN_FRACTION` of the threshold,
             or an initial tilt beyond :data:`spinaxis.validity.TILT_LIMIT`.
+
+        Notes
+        -----
+        The rates are scaled first, from their own bound
+        (:func:`spinaxis.validity.endpoint_rates`), and the whole endpoint
+        bound is formed only for the cases they leave: with a symmetric
+        nominal body every asymmetric case is a candidate on its rates
+        alone (module notes), and the attitude and velocity bounds of those
+        cases could not change the verdict.
         """
-        scaled = self.scaled(state0, final, body, duration)
+        limit = SCREEN_FRACTION * self.threshold
+        n = max(np.size(state0[0]), np.size(final[0]), 1)
         tilt = np.hypot(np.asarray(state0[3], dtype=float), np.asarray(state0[4], dtype=float))
-        return (scaled > SCREEN_FRACTION * self.threshold) | (tilt > TILT_LIMIT)
+        out = np.array(np.broadcast_to(tilt > TILT_LIMIT, (n,)))
+        out |= self._scale(0, endpoint_rates(state0, final, body, duration), n) > limit
+        rest = np.flatnonzero(~out)
+        if rest.size:
+
+            def pick(value):
+                return value if np.ndim(value) == 0 else np.broadcast_to(np.asarray(value, dtype=float), (n,))[rest]
+
+            parts = [tuple(pick(x) for x in group[:9]) for group in (state0, final)]
+            out[rest] = self.scaled(*parts, tuple(pick(x) for x in body), duration) > limit
+        return out
 
 
 @dataclass(frozen=True)
@@ -293,7 +319,10 @@ def _batch_fractions(plan: Plan, deltas: dict[str, np.ndarray]) -> np.ndarray | 
     t = validity_times(plan)
     try:
         with np.errstate(over="ignore", invalid="ignore"):
-            states = analytic.propagate_schedule(cases.state0, cases.body, cases.schedule, t, warn=False)
+            # The estimate reads no displacement: skip it (a third of the trajectory).
+            states = analytic.propagate_schedule(
+                cases.state0, cases.body, cases.schedule, t, warn=False, positions=False
+            )
     except ModelError:
         return None
     nominal = loads_at(plan.schedule, t)
@@ -314,9 +343,12 @@ def _case_fractions(plan: Plan, deltas: dict[str, np.ndarray], k: int) -> list[f
 def confirm(plan: Plan, cases: tuple[int, ...], deltas: dict[str, np.ndarray]) -> list[Confirmation]:
     """The trajectory estimates of some cases (a task).
 
-    A constant-mass study evaluates them :data:`BATCH_CASES` at a time (the
-    closed form broadcasts over the cases); a burning one, whose cases each
-    have their own thrust table, one by one.
+    They are evaluated :data:`BATCH_CASES` at a time: a constant-mass study
+    in one evaluation of the closed form, which broadcasts over the cases
+    (one by one if it overflows on one of them); a burning or spin-changing
+    one with :func:`spinaxis.montecarlo.batch.burn_fractions`, one
+    coefficient evaluation per interval for the batch although each case has
+    its own thrust table.
 
     Parameters
     ----------
@@ -332,14 +364,17 @@ def confirm(plan: Plan, cases: tuple[int, ...], deltas: dict[str, np.ndarray]) -
     list of Confirmation
         In the order of ``cases``.
     """
+    from ..resources import reuse_freed_memory
+    from .batch import burn_fractions
+
+    reuse_freed_memory()  # as for the chunks (spinaxis.montecarlo.run_chunk)
     fractions = np.empty((len(cases), len(QUANTITIES)))
-    step = 1 if plan.changing else BATCH_CASES
-    for first in range(0, len(cases), step):
-        part = {name: values[first : first + step] for name, values in deltas.items()}
-        batch = None if plan.changing else _batch_fractions(plan, part)
+    for first in range(0, len(cases), BATCH_CASES):
+        part = {name: values[first : first + BATCH_CASES] for name, values in deltas.items()}
+        batch = burn_fractions(plan, part) if plan.changing else _batch_fractions(plan, part)
         if batch is None:
-            batch = [_case_fractions(plan, part, k) for k in range(len(cases[first : first + step]))]
-        fractions[first : first + step] = batch
+            batch = [_case_fractions(plan, part, k) for k in range(len(cases[first : first + BATCH_CASES]))]
+        fractions[first : first + BATCH_CASES] = batch
     return [Confirmation(int(case), tuple(float(x) for x in row)) for case, row in zip(cases, fractions)]
 
 
