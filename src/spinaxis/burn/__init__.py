@@ -81,6 +81,7 @@ from .forced import Coefficients, Parts, coefficients
 from .kernels import (
     AFFINE_LOAD,
     AFFINE_STATE,
+    COAST_NODES,
     affine_final_state,
     affine_map,
     final_state,
@@ -94,6 +95,7 @@ from .series import NODES, ORDER, nodes_for
 __all__ = [
     "NODES",
     "ORDER",
+    "COAST_NODES",
     "AFFINE_STATE",
     "AFFINE_LOAD",
     "nodes_for",

@@ -22,8 +22,11 @@ from .slow import SlowParts, modal_constants, slow_parts
 __all__ = ["BLOCK", "Sampler", "IntervalSampler", "assemble"]
 
 #: Samples evaluated together by :class:`IntervalSampler`: the slow values
-#: of one block (4096 samples x 36 real columns, 1.2 MB) stay in cache.
-BLOCK = 4096
+#: of one block (1024 samples x 36 real columns, 0.3 MB) stay in cache, and
+#: the sampling product stays below the size at which a threaded BLAS hands
+#: it to several threads (on a busy machine many times slower for this size
+#: of product; docs/benchmarks.md, "The burn").
+BLOCK = 1024
 
 
 class Sampler:

@@ -3,7 +3,7 @@
 The validity count (:mod:`spinaxis.montecarlo.screen`) confirms a candidate
 by its own trajectory estimate: the closed form on the study's validity
 grid, then :func:`spinaxis.validity.estimate`.  A burning case goes through
-the burn predictor (:func:`spinaxis.burn.propagate_schedule`, BURN.md), which
+the burn predictor (:func:`spinaxis.burn.propagate_schedule`, docs/theory/burn.md), which
 takes one thrust table: confirmed one by one, each case paid the fixed cost
 of every interval's coefficients (small numpy calls on the Chebyshev nodes),
 about four fifths of its confirmation.  :func:`burn_fractions` does the same
@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from ..model import time_tolerance
 from ..propulsion import Burn
 from ..validity import QUANTITIES
 from ..validity import estimate as validity_estimate
@@ -97,8 +98,8 @@ def _case_coefficients(coef: Any, k: int, n: int) -> Any:
     case axis (``(nodes,)``) is shared and kept."""
 
     def take(value, per_case):
-        if isinstance(value, dict):
-            return {key: take(v, False) for key, v in value.items()}
+        if isinstance(value, tuple) and hasattr(value, "_fields"):  # the named parts of a forced response
+            return type(value)(*(take(v, False) for v in value))
         if isinstance(value, np.ndarray) and value.ndim >= (1 if per_case else 2) and value.shape[0] == n:
             return value[k]
         return value
@@ -109,7 +110,7 @@ def _case_coefficients(coef: Any, k: int, n: int) -> Any:
 
 
 #: The fields of :class:`spinaxis.burn.Coefficients` without a node axis.
-_PER_CASE = ("a", "b", "h", "error")
+_PER_CASE = ("a", "b", "half_length", "error")
 
 
 def _intervals(cases: CaseInputs, n: int) -> list[tuple[np.ndarray, np.ndarray, tuple]]:
@@ -146,7 +147,7 @@ def _groups(cases: CaseInputs, r_a: np.ndarray, a, b, load, n: int) -> dict[tupl
     from .. import burn as adiabatic
 
     end = float(cases.schedule[-1][1])
-    tol = 1e-9 * max(1.0, abs(end))
+    tol = time_tolerance(end)
     h = 0.5 * (b - a)
     moving = b - a > tol
     burnout = _cases(np.asarray(cases.burn.times)[-1], n) if cases.burn is not None else np.full(n, np.inf)
@@ -187,7 +188,7 @@ def burn_trajectories(cases: CaseInputs, t: np.ndarray, n: int) -> tuple[list[np
 
     t = np.asarray(t, dtype=float)
     end = float(cases.schedule[-1][1])
-    tol = 1e-9 * max(1.0, abs(end))
+    tol = time_tolerance(end)
     state = [_cases(x, n) for x in cases.state0]
     body = tuple(_cases(x, n) for x in cases.body)
     out = [np.empty((t.size, n)) for _ in range(12)]
@@ -223,9 +224,8 @@ def _sample(adiabatic, coef, start, t, a, b, last, out, k) -> None:
 
     At most :data:`SAMPLES` times per call: the sampler's product ``(times,
     nodes) @ (nodes, columns)`` then stays below the size at which OpenBLAS
-    spreads a product over threads, which on a loaded machine costs a
-    hundred times more than the product itself (measured: 20 ms against
-    0.08 ms for 2300 times of 10 nodes and 36 columns)."""
+    spreads a product over threads, which on a loaded machine costs many
+    times the product itself (docs/benchmarks.md, "The burn")."""
     sel = np.flatnonzero((t >= a) & ((t < b) | last))
     for lo in range(0, sel.size, SAMPLES):
         part = sel[lo : lo + SAMPLES]
