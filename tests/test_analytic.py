@@ -369,7 +369,9 @@ states = st.tuples(small, small, st.floats(-6.0, 6.0), small, small, st.floats(-
 loads = st.tuples(small, small, st.just(0.0), st.floats(-1, 1), st.floats(-1, 1), st.floats(0, 100))
 
 
-@settings(max_examples=60, deadline=None)
+# 60 examples: a zero-length propagate costs microseconds, so the count is set by coverage of the
+# body strategy (oblate and prolate, rotor momentum of either sign), not by time.
+@settings(max_examples=60, deadline=None, derandomize=True, database=None)
 @given(states, bodies, loads)
 def test_zero_duration_returns_the_initial_state(state, body, load):
     with warnings.catch_warnings():
@@ -378,7 +380,9 @@ def test_zero_duration_returns_the_initial_state(state, body, load):
     np.testing.assert_allclose(np.array(out, dtype=float), np.array(state), rtol=0, atol=1e-15)
 
 
-@settings(max_examples=40, deadline=None)
+# 40 examples: three propagations each, milliseconds; chaining is exact algebra, so a failure
+# would show on any body, and 40 draws span the singular neighbourhoods of the strategy.
+@settings(max_examples=40, deadline=None, derandomize=True, database=None)
 @given(states, bodies, loads, st.floats(0.0, 15.0), st.floats(0.0, 15.0))
 def test_two_chained_segments_equal_one_long_segment(state, body, load, t1, t2):
     with warnings.catch_warnings():

@@ -143,6 +143,8 @@ TRAJECTORY = (",".join(CSV_COLUMNS) + "\n" + ",".join(["0.0"] * 13) + "\n").enco
 LONG = b"1" * 200_000  # longer than the csv module's field limit (131072)
 
 
+# 400 examples: about nine in ten are refused by the reader in milliseconds, which is what the
+# byte, row and column mutations test; the tenth that reads runs a short filter.
 @settings(FUZZ, max_examples=400)
 @given(case=measurement_files, kind=st.sampled_from(("kf", "ukf")), smooth=st.booleans())
 # Crashes found and fixed in estimators/io.py and spinaxis.csvio.csv_rows:
@@ -186,6 +188,8 @@ def warm_started(path: Path, out: Path) -> str | None:
     return design_and_write(default_scenario(), out, warm_start=io.read_warm_start(path))
 
 
+# 250 examples: nine in ten refused by the profile reader; the rest run a 16-case Monte Carlo or
+# one warm-started design.
 @settings(FUZZ, max_examples=250)
 @given(case=profile_files, use=st.sampled_from(("montecarlo", "montecarlo", "warm start")))
 # Crashes found and fixed in spinaxis.torque_profile and spinaxis.csvio:
@@ -221,6 +225,7 @@ def read_trajectory(path: Path, out: Path) -> None:
     assert_finite_csv(out / "again.csv")
 
 
+# 100 examples: reading a trajectory back is milliseconds; its header has 13 columns.
 @settings(FUZZ, max_examples=100)
 @given(case=trajectory_files)
 # Crashes found and fixed in Trajectory.from_csv:
@@ -251,6 +256,8 @@ def _constant_mass(work: Path) -> Path:
     return path
 
 
+# 12 examples: each starts an interpreter (about a second); the exit code and one-line message
+# are one code path, which the in-process suites above already fuzz at the reader.
 @settings(FUZZ, max_examples=12)
 @given(data=st.data(), command=st.sampled_from(("estimate", "montecarlo")))
 def test_command_line_exits_0_or_2_with_one_line(work, data, command) -> None:

@@ -220,6 +220,9 @@ core_files = toml_mutations(CORE_BASES, CORE)
 CONSTANT_BYTES = CONSTANT_MASS_TOML.encode()
 
 
+# 300 examples: about four in five are refused by the scenario check in milliseconds and the rest
+# simulate 2001 samples in tens of milliseconds, so the whole core (every key replaced, deleted
+# or added) is covered several times for a few seconds.
 @settings(FUZZ, max_examples=300)
 @given(case=core_files)
 # Crashes found and fixed in spinaxis.scenario:
@@ -243,6 +246,8 @@ def test_core_sections_simulate_or_name_the_field(work, case) -> None:
     _run("scenario: simulate", work, case, simulate_to_csv)
 
 
+# 100 examples: about a quarter run a Monte Carlo of a few hundred cases (tens of milliseconds);
+# two sections with a dozen keys each.
 @settings(FUZZ, max_examples=100)
 @given(case=toml_mutations(FEATURE_BASES, ("dispersions", "montecarlo")))
 @example(case=edited(CONSTANT_FEATURES, {"montecarlo.profile": "absent.csv"}, "a missing profile: OSError naming it"))
@@ -257,6 +262,9 @@ def test_montecarlo_sections_run_or_name_the_field(work, case) -> None:
     _run("scenario: montecarlo", work, case, montecarlo_stats)
 
 
+# 100 examples: about two in five synthesise 2 s of telemetry and run the kf on it (a tenth of a
+# second to a second on the burn): the dearest in-process suite, kept at the size that reaches
+# every sensor and estimator key; the crashes it found are pinned below as explicit examples.
 @settings(FUZZ, max_examples=100)
 @given(case=toml_mutations(FEATURE_BASES, ("sensors", "estimator")))
 @example(case=edited(BURN_FEATURES, {"sensors.gyro_noise": 1e296}, "was: OverflowError"))
@@ -280,12 +288,16 @@ def test_estimator_sections_run_or_name_the_field(work, case) -> None:
     _run("scenario: synth + estimate", work, case, synth_and_estimate)
 
 
+# 60 examples: about one in four is solved (IPOPT, tenths of a second); the section's keys are
+# few and mostly refused by the settings check.
 @settings(FUZZ, max_examples=60)
 @given(case=toml_mutations(FEATURE_BASES, ("control",)))
 def test_control_section_designs_or_names_the_field(work, case) -> None:
     _run("scenario: optimise", work, case, optimise_profile)
 
 
+# 40 examples: about one in four flies a closed loop (about a second each), the dearest run per case;
+# the loop and truth sections have a few keys each, and its crashes are pinned below.
 @settings(FUZZ, max_examples=40)
 @given(case=toml_mutations(LOOP_BASES, ("loop", "truth")))
 @example(
@@ -322,6 +334,8 @@ def _env() -> dict[str, str]:
     return {**os.environ, "SPINAXIS_MEMORY_LIMIT": MEMORY_LIMIT, "OPENBLAS_NUM_THREADS": "1"}
 
 
+# 16 examples: each starts an interpreter (about a second); the property is the command line's
+# exit code and one-line message, the same code path for every command, four commands drawn.
 @settings(FUZZ, max_examples=16)
 @given(
     case=st.one_of(toml_mutations(CORE_BASES, CORE), toml_mutations(FEATURE_BASES, FEATURES)),

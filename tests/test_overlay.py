@@ -39,6 +39,8 @@ def cases(draw):
     return schedule, rows
 
 
+# 60 examples: overlay is pure Python on a few rows (well under a millisecond); the brute-force
+# comparison at 240 instants is the cost, and 60 schedules cover gaps, overlaps and shared edges.
 @settings(max_examples=60, deadline=None, derandomize=True)
 @given(cases())
 def test_overlay_equals_the_brute_force_sum_everywhere(case) -> None:

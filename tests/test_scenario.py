@@ -368,6 +368,7 @@ def scenarios(draw: st.DrawFn) -> Scenario:
     )
 
 
+# 60 examples: a TOML round trip takes milliseconds; 60 draws reach every field's extremes.
 @settings(max_examples=60, derandomize=True, database=None, deadline=None)
 @given(scenarios())
 def test_valid_scenarios_round_trip(scenario: Scenario) -> None:
