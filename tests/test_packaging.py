@@ -119,7 +119,7 @@ def test_public_api_is_explicit() -> None:
 
 def test_core_never_imports_controllers_or_estimators() -> None:
     offenders = []
-    for path in sorted((ROOT / "src" / "spinaxis").glob("*.py")):
+    for path in sorted((ROOT / "src" / "spinaxis").rglob("*.py")):
         tree = ast.parse(path.read_text(encoding="utf-8"))
         for node in ast.walk(tree):
             names: list[str] = []
@@ -131,5 +131,5 @@ def test_core_never_imports_controllers_or_estimators() -> None:
             for name in names:
                 parts = name.replace("spinaxis.", "").lstrip(".").split(".")
                 if parts and parts[0] in ("controllers", "estimators"):
-                    offenders.append(f"{path.name}: {name}")
+                    offenders.append(f"{path.relative_to(ROOT)}: {name}")
     assert offenders == []
