@@ -49,6 +49,7 @@ BAD_FILES = [
     pytest.param("[body]\ninertia = [1.0, 1.0, 3.0]\nmass = 1.0\n", "body.inertia", "triangle", id="triangle"),
     pytest.param(BODY + "[time]\nsteps = 1\n", "time.steps", ">= 2", id="steps"),
     pytest.param(BODY + "[time]\nduration = 0.0\n", "time.duration", "> 0", id="duration"),
+    pytest.param(BODY + "[time]\nduration = 61e-320\n", "time.duration", "ends at the instant", id="duration-tiny"),
     pytest.param("[body\n", "line 1", "invalid TOML", id="syntax"),
 ]
 

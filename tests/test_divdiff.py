@@ -474,3 +474,13 @@ def test_symbolic_nodes_are_refused():
 def test_separation_is_the_documented_threshold():
     """The residue formula is trusted from |dz| t = SEPARATION on."""
     assert SEPARATION == pytest.approx(1.5)
+
+
+@pytest.mark.parametrize("node", [complex(0.0, math.inf), 1e309j, complex(1e300, 1e300)])
+def test_nodes_that_overflow_give_a_non_finite_result_not_an_overflow_error(node):
+    # |z - mean| t is infinite: its squaring count, an integer cast of infinity, was meaningless
+    # and raised OverflowError in the Taylor step; the result is not finite, for the caller to refuse.
+    with np.errstate(all="ignore"):
+        out = dd_exp([(node, 1), (0.0, 2)], np.array([1.0, 10.0]))
+    assert not np.any(np.isfinite(out))
+    assert divdiff._squarings_for(np.array([math.inf, 0.4, 1.0])).tolist() == [0, 0, 1]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 import numpy as np
@@ -10,6 +11,7 @@ import pytest
 from spinaxis import ModelError, ScenarioError, example_scenario, simulate
 from spinaxis.errors import UnstableSpinWarning
 from spinaxis.scenario import loads_scenario
+from spinaxis.simulate import validity_grid
 
 SHORT = "[time]\nduration = 2.0\nsteps = 21\n"
 
@@ -75,3 +77,52 @@ def test_numeric_model_is_not_flagged() -> None:
         warnings.simplefilter("error", UnstableSpinWarning)
         traj = simulate(scenario, model="numeric")
     assert not traj.unstable and traj.model == "numeric"
+
+
+@pytest.mark.parametrize("duration", [61e-320, 1e-300, 1e-10])
+def test_a_duration_too_short_to_mean_anything_is_refused_naming_the_field(duration: float) -> None:
+    # 61e-320 s is a subnormal float: the sample spacing of its grid was 6e-320 s and the validity
+    # estimate overflowed converting its samples per nutation period to an integer.
+    text = "[body]\ninertia = [10.0, 10.0, 16.0]\nmass = 100.0\n" + f"[time]\nduration = {duration!r}\nsteps = 11\n"
+    with pytest.raises(ScenarioError, match="ends at the instant it starts") as info:
+        loads_scenario(text)
+    assert info.value.field == "time.duration"
+    with pytest.raises(ScenarioError, match="ends at the instant it starts") as info:
+        dataclasses.replace(example_scenario("constant-mass"), duration=duration)
+    assert info.value.field == "time.duration"
+
+
+@pytest.mark.parametrize("spin", [0.0, 1e-310, 1e-12, 1e3])
+@pytest.mark.parametrize("model", ["analytic", "linear"])
+def test_a_run_just_over_the_time_resolution_holds_at_any_spin(model: str, spin: float) -> None:
+    base = example_scenario("constant-mass")
+    initial = dataclasses.replace(base.initial, rates=(*base.initial.rates[:2], spin))
+    scenario = dataclasses.replace(base, duration=2e-9, steps=11, initial=initial)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UnstableSpinWarning)
+        traj = simulate(scenario, model=model)
+    assert np.all(np.isfinite(traj.states))
+    assert np.isfinite(traj.validity.worst) and not traj.validity.flagged
+
+
+@pytest.mark.parametrize("momentum", [1.5, 1e15])
+def test_a_body_whose_frequencies_overflow_is_refused_as_a_model_error(momentum: float) -> None:
+    # D1 = 1e-300 kg m^2: the nutation frequency (D3 - D1) r / D1 + lam / D1 is huge or infinite; the
+    # squarings of the robust divided difference and the validity grid's sample count, converted to
+    # integers from infinity, raised OverflowError.
+    base = example_scenario("constant-mass")
+    body = dataclasses.replace(base.body, inertia=(1e-300, 1e-300, 1.6e-300), rotor_momentum=momentum)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with pytest.raises(ModelError, match="overflowed"):
+            simulate(dataclasses.replace(base, body=body, duration=10.0, steps=11), model="analytic")
+
+
+@pytest.mark.filterwarnings("ignore:invalid value:RuntimeWarning")  # inf * inf in the nutation frequency
+def test_the_validity_grid_of_an_infinite_nutation_frequency_is_the_longest_allowed() -> None:
+    # lam / D1 = 1e15 / 1e-300 overflows: the samples wanted are infinite, capped at the limit.
+    base = example_scenario("constant-mass")
+    body = dataclasses.replace(base.body, inertia=(1e-300, 1e-300, 1.6e-300), rotor_momentum=1e15)
+    scenario = dataclasses.replace(base, body=body, duration=10.0, steps=200_000)
+    assert validity_grid(scenario, limit=5000).size == 5000
+    assert validity_grid(dataclasses.replace(scenario, steps=11)).size == 11

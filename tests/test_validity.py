@@ -208,3 +208,16 @@ def test_the_numeric_model_names_the_angle_beyond_its_euler_limit() -> None:
     traj = spinaxis.simulate(scenario, model="numeric", kinematics="quaternion", t=[0.0, 1.0])
     # The same tilt of the spin axis, whichever 3-1-2 angles the quaternion maps back to.
     assert np.cos(traj.psi[0]) * np.cos(traj.phi[0]) == pytest.approx(np.cos(1.6), rel=1e-12)
+
+
+@pytest.mark.parametrize(("end", "spin"), [(1e-300, 1e-12), (1e-300, 1e3), (61e-320, 6.2832), (10.0, 1e-310)])
+def test_the_estimate_takes_a_nutation_period_of_more_samples_than_a_float_holds(end, spin) -> None:
+    # 2 pi / (nutation rate x sample step) overflows to infinity here; converted to an integer it
+    # raised OverflowError.  The whole run is then one averaging window: the transverse rates are
+    # held, so the estimate is finite and below the threshold.
+    body = (10.0, 10.0, 16.0, 0.0, 100.0)
+    t = np.linspace(0.0, end, 11)
+    state0 = (0.01, 0.005, spin, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    states = analytic.propagate_schedule(state0, body, [(0.0, end, (0.0,) * 6)], t)
+    estimate = validity.of_run(t, states, body, [(0.0, end, (0.0,) * 6)])
+    assert np.isfinite(estimate.worst) and not estimate.flagged

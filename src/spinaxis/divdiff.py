@@ -229,9 +229,13 @@ def _opitz(nodes, t, squarings):
 
 
 def _squarings_for(radius_t):
-    """Number of squarings s with radius_t / 2^s <= _TAYLOR_RADIUS."""
+    """Number of squarings s with radius_t / 2^s <= _TAYLOR_RADIUS.
+
+    A radius that is not finite (nodes that overflowed) takes none: the
+    result is then not finite either, and the caller refuses it, where an
+    integer cast of infinity would give a meaningless count."""
     ratio = np.maximum(np.asarray(radius_t, dtype=float) / _TAYLOR_RADIUS, 1.0)
-    return np.ceil(np.log2(ratio)).astype(int)
+    return np.ceil(np.log2(np.where(np.isfinite(ratio), ratio, 1.0))).astype(int)
 
 
 # --------------------------------------------------------------------------

@@ -47,6 +47,7 @@ __all__ = [
     "check_finite",
     "check_vector3",
     "triangle_violation",
+    "duration_violation",
 ]
 
 #: Relative slack allowed in the triangle inequality ``D1 + D2 >= D3`` so that
@@ -169,6 +170,38 @@ def triangle_violation(inertia: Sequence[float]) -> str | None:
             na, nb, nc = sorted((_INERTIA_NAMES[a], _INERTIA_NAMES[b])) + [_INERTIA_NAMES[c]]
             return f"inertias violate the triangle inequality {na} + {nb} >= {nc} ({lhs!r} < {inertia[c]!r})"
     return None
+
+
+def duration_violation(duration: float) -> str | None:
+    """Describe why the duration of a run is too short to mean anything.
+
+    A run no longer than :func:`time_tolerance` of itself (:data:`TIME_RTOL`
+    s, below 1 s) ends at the instant it starts: the kernels take times that
+    close as one instant (an interval that short is empty), and the sample
+    spacing of a grid over it may not even be a normal float.
+
+    Parameters
+    ----------
+    duration : float
+        Length of the run, s (already known to be finite and > 0).
+
+    Returns
+    -------
+    str or None
+        A human-readable reason, or ``None`` if the duration is long enough.
+
+    Examples
+    --------
+    >>> duration_violation(60.0) is None, duration_violation(1e-12) is None
+    (True, False)
+    """
+    tolerance = time_tolerance(duration)
+    if duration > tolerance:
+        return None
+    return (
+        f"must be longer than {tolerance:g} s, the time resolution of a schedule (spinaxis.model.TIME_RTOL): "
+        f"a shorter run ends at the instant it starts, got {duration!r}"
+    )
 
 
 def _set(obj: object, name: str, value: object) -> None:

@@ -13,6 +13,7 @@ cheap and does not pull in CasADi.
 from __future__ import annotations
 
 import importlib
+import math
 import warnings
 from collections.abc import Iterator
 from typing import Any
@@ -335,5 +336,6 @@ def validity_grid(scenario: Scenario, *, per_period: int = 40, limit: int = CHUN
     body5 = scenario.body.as_tuple()
     r0 = scenario.initial.as_tuple()[2]
     fastest = max(abs(r0), abs(complex(nutation_frequency(body5, r0))), 1e-3)
-    wanted = int(np.ceil(scenario.duration * fastest / (2 * np.pi) * per_period))
-    return np.linspace(0.0, scenario.duration, min(scenario.steps, int(np.clip(wanted, 2001, limit))))
+    wanted = scenario.duration * fastest / (2 * np.pi) * per_period  # a float: it may overflow (a tiny D1)
+    samples = max(2001, math.ceil(wanted)) if wanted <= limit else limit
+    return np.linspace(0.0, scenario.duration, min(scenario.steps, samples))

@@ -219,7 +219,10 @@ def _split_nutation(t, z, nutation):
         return z, np.abs(z)
     rate = float(np.median(np.asarray(nutation)))
     step = float(t[-1] - t[0]) / (n - 1)
-    width = int(np.clip(round(2.0 * np.pi / rate / step) if rate > 0 and step > 0 else n, 1, n))
+    # Samples per period, compared as a float: a slow nutation or a tiny
+    # step makes it overflow to infinity (the whole run is then one window).
+    period = 2.0 * math.pi / rate / step if rate > 0 and step > 0 else math.inf
+    width = max(1, round(period)) if period < n else n
     sums = np.concatenate((np.zeros_like(z[:1]), np.cumsum(z, axis=0)))
     lo = np.clip(np.arange(n) - width // 2, 0, n - width)
     forced = (sums[lo + width] - sums[lo]) / width

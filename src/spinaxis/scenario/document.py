@@ -21,7 +21,7 @@ import numpy as np
 from pydantic import ValidationError
 
 from ..errors import ScenarioError
-from ..model import Body, Charge, Loads, Schedule, Segment, State, constant_schedule
+from ..model import Body, Charge, Loads, Schedule, Segment, State, constant_schedule, duration_violation
 from ..propulsion import Burn, Propulsion
 from .messages import to_scenario_error
 from .registry import file_model
@@ -161,6 +161,9 @@ class Scenario:
             raise ScenarioError("time.duration", "must be a number")
         if not (math.isfinite(self.duration) and self.duration > 0):
             raise ScenarioError("time.duration", f"must be > 0, got {self.duration!r}")
+        reason = duration_violation(float(self.duration))
+        if reason is not None:
+            raise ScenarioError("time.duration", reason)
         object.__setattr__(self, "duration", float(self.duration))
         if isinstance(self.steps, bool) or not isinstance(self.steps, (int, np.integer)):
             raise ScenarioError("time.steps", "must be an integer")

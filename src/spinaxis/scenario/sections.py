@@ -15,7 +15,7 @@ from typing import Annotated
 
 from pydantic import Field, Strict, model_validator
 
-from ..model import triangle_violation
+from ..model import duration_violation, triangle_violation
 from .types import NonNegativeReal, PositiveReal, Real, Section, fail, vector
 
 __all__ = [
@@ -124,13 +124,20 @@ class InitialSection(Section):
 
 
 class TimeSection(Section):
-    """``[time]``: duration (s, > 0) and number of samples (>= 2, incl. t = 0)."""
+    """``[time]``: duration (s, > 1e-9: :func:`~spinaxis.model.duration_violation`) and samples (>= 2, incl. t = 0)."""
 
     section = "time"
     order = 4
 
     duration: PositiveReal = Field(60.0, description="s")
     steps: Annotated[int, Strict(), Field(ge=2)] = Field(2001, description="samples including t = 0")
+
+    @model_validator(mode="after")
+    def _long_enough(self) -> TimeSection:
+        reason = duration_violation(self.duration)
+        if reason is not None:
+            raise fail("duration", reason)
+        return self
 
 
 class PropulsionSection(Section):
