@@ -221,3 +221,34 @@ def test_the_estimate_takes_a_nutation_period_of_more_samples_than_a_float_holds
     states = analytic.propagate_schedule(state0, body, [(0.0, end, (0.0,) * 6)], t)
     estimate = validity.of_run(t, states, body, [(0.0, end, (0.0,) * 6)])
     assert np.isfinite(estimate.worst) and not estimate.flagged
+
+
+def _asymmetric_run():
+    body = (10.0, 10.5, 16.0, 1.5, 100.0)
+    t = np.linspace(0.0, 10.0, 201)
+    schedule = [(0.0, 10.0, (0.1, 0.0, 0.0, 1.0, 0.0, 10.0))]
+    state0 = (0.01, 0.005, 2.0, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    states = [np.array(x) for x in analytic.propagate_schedule(state0, body, schedule, t)]
+    return body, t, schedule, state0, states
+
+
+@pytest.mark.parametrize(("component", "quantity"), [(0, "rates"), (3, "attitude"), (6, "velocity"), (8, "velocity")])
+def test_a_nan_in_the_trajectory_is_an_infinite_estimate_not_a_zero_one(component, quantity) -> None:
+    # A NaN failed both "motion > 0" and "error > 0" and became a ratio of 0: p NaN at one sample
+    # gave rates 0 and the run was not flagged.
+    body, t, schedule, _state0, states = _asymmetric_run()
+    clean = validity.of_run(t, states, body, schedule)
+    assert not clean.flagged and 0.0 < getattr(clean, quantity) < validity.THRESHOLD
+    states[component][50] = np.nan
+    with np.errstate(invalid="ignore"):
+        estimate = validity.of_run(t, states, body, schedule)
+    assert getattr(estimate, quantity) == np.inf and estimate.flagged and quantity in estimate.quantities()
+
+
+@pytest.mark.parametrize(("component", "quantity"), [(0, "rates"), (3, "attitude"), (8, "velocity")])
+def test_a_nan_end_state_is_an_infinite_endpoint_bound(component, quantity) -> None:
+    body, _t, _schedule, state0, states = _asymmetric_run()
+    end = [x[-1] for x in states]
+    assert np.isfinite(getattr(validity.endpoint_bound(state0, end, body, 10.0), quantity))
+    end[component] = np.nan
+    assert getattr(validity.endpoint_bound(state0, end, body, 10.0), quantity) == np.inf

@@ -25,7 +25,8 @@ through the linear dynamics that carry them:
 
 Each estimate is reported as a fraction of the motion of its quantity (the
 largest change from the initial value over the run), the measure the
-accuracy goals use.
+accuracy goals use.  It is infinite where the error cannot be formed (a NaN
+in the trajectory), and flagged.
 
 **Calibration.**  On 297 random constant-mass cases in two seeded draws
 (inertia asymmetry up to 5 %, ``D3/D1`` 0.3 to 1.8, spin 0.3 to 10 rad/s,
@@ -199,12 +200,19 @@ def _cumulative(values, t):
     return np.concatenate((np.zeros_like(values[:1]), np.cumsum(steps, axis=0)))
 
 
+def _ratio(error, change):
+    """``error / change``: zero where both are zero, infinite where only the change is.
+
+    Infinite too where either is NaN: an estimate that cannot be formed is
+    not a small one (a NaN fails ``change > 0`` and ``error > 0`` alike)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.where(change > 0, error / np.where(change > 0, change, 1.0), np.where(error > 0, np.inf, 0.0))
+    return np.where(np.isnan(error) | np.isnan(change), np.inf, out)
+
+
 def _fraction(error, values):
     """Largest ``error`` over the largest change of ``values`` from its start."""
-    motion = np.max(np.abs(values - values[:1]), axis=0)
-    worst = np.max(error, axis=0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(motion > 0, worst / np.where(motion > 0, motion, 1.0), np.where(worst > 0, np.inf, 0.0))
+    return _ratio(np.max(error, axis=0), np.max(np.abs(values - values[:1]), axis=0))
 
 
 def _split_nutation(t, z, nutation):
@@ -371,18 +379,14 @@ def endpoint_bound(state0, state1, body, duration, *, threshold: float = THRESHO
     rate_error = rate * np.abs((d3 - d1) / d1) * spin_error * duration
     attitude_error = dropped + rate_error * duration
 
-    def ratio(error, change):
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(change > 0, error / np.where(change > 0, change, 1.0), np.where(error > 0, np.inf, 0.0))
-
     change_v = np.hypot(b[6] - a[6], b[7] - a[7])
     change_3 = np.abs(b[8] - a[8])
     accel = np.abs(change_3) / np.where(duration > 0, duration, 1.0)  # mean axial acceleration, m/s^2
     velocity_error = accel * (attitude_error + tilt**2) * duration
     return Validity(
-        rates=ratio(rate_error, np.hypot(b[0] - a[0], b[1] - a[1])),
-        attitude=ratio(attitude_error, np.hypot(b[3] - a[3], b[4] - a[4])),
-        velocity=np.fmax(ratio(velocity_error, change_v), ratio(velocity_error * tilt, change_3)),
+        rates=_ratio(rate_error, np.hypot(b[0] - a[0], b[1] - a[1])),
+        attitude=_ratio(attitude_error, np.hypot(b[3] - a[3], b[4] - a[4])),
+        velocity=np.fmax(_ratio(velocity_error, change_v), _ratio(velocity_error * tilt, change_3)),
         threshold=float(threshold),
         method="endpoints",
     )

@@ -387,7 +387,9 @@ class Calculus:
                     other = first[j]
                 scale[i] = np.fmax(scale[i], other)
         roundoff = np.array([rate.roundoff for rate in rates]).reshape((-1,) + (1,) * len(cases))
-        ratio = np.divide(last, scale, out=np.zeros_like(last), where=scale > 0)
+        # A zero scale is a zero series (its last term is zero too).  A NaN in either is no
+        # estimate at all: it stays NaN here (a NaN scale fails ``scale > 0``), and infinite below.
+        ratio = np.divide(last, scale, out=np.where(scale == 0, 0.0 * last, np.nan), where=scale > 0)
         ratio += roundoff
         worst = ratio.max(axis=0)  # NaN if any item's is: then infinite, as a non-finite estimate
         self.error = np.fmax(self.error, np.where(np.isfinite(worst), worst, np.inf))
