@@ -774,8 +774,7 @@ def propagate_schedule(
         from . import burn as adiabatic
 
         _no_second_order(second_order)
-        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            states, truncation = adiabatic.propagate_schedule(state0, body, schedule, t, burn=burn, subdivide=subdivide)
+        states, truncation = adiabatic.propagate_schedule(state0, body, schedule, t, burn=burn, subdivide=subdivide)
         worst = float(np.max(truncation))
         if not worst < SERIES_LIMIT:
             spin = float(np.min(np.abs(state0[2])))

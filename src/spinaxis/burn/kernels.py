@@ -11,6 +11,13 @@ trajectory, :func:`final_state` chains the intervals vectorised over cases,
 and :func:`affine_map` / :func:`affine_final_state` use that the motion is
 linear in the transverse state and loads for a given spin history
 (``docs/theory/burn.md``, "The adiabatic closed form").
+
+The kernels run inside one ``np.errstate`` (:data:`QUIET`), as
+:func:`~spinaxis.burn.forced.coefficients` does for stage one: a phase rate
+that vanishes, an unstable spin or a growth that overflows gives an infinite
+truncation estimate or a non-finite state, which the callers refuse
+(:func:`spinaxis.analytic.propagate_schedule`,
+:func:`spinaxis.analytic.final_state`), never a ``RuntimeWarning``.
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ from .series import ORDER
 from .slow import modal_constants, slow_parts
 
 __all__ = [
+    "QUIET",
     "AFFINE_STATE",
     "AFFINE_LOAD",
     "COAST_NODES",
@@ -36,6 +44,10 @@ __all__ = [
     "affine_map",
     "affine_final_state",
 ]
+
+
+#: The floating-point errors the kernels leave to their results (``np.errstate`` keywords).
+QUIET = {"invalid": "ignore", "divide": "ignore", "over": "ignore"}
 
 
 def propagate_interval(coef: Coefficients, state, t=None, *, positions=True) -> States:
@@ -59,14 +71,15 @@ def propagate_interval(coef: Coefficients, state, t=None, *, positions=True) -> 
     -------
     States
     """
-    if t is None:
-        start = tuple(np.asarray(x, dtype=float) for x in state)
-        modal = modal_constants(coef, (start[0], start[1], *start[3:6]))
-        slow = slow_parts(coef, modal, start, positions, end=True)
-        return assemble(slow.map(lambda v: v[..., 0]), start, modal.d, positions)
-    t = np.asarray(t, dtype=float)
-    at_times = IntervalSampler(coef, state, positions)
-    blocks = [at_times(t[lo : lo + BLOCK]) for lo in range(0, max(t.size, 1), BLOCK)]
+    with np.errstate(**QUIET):
+        if t is None:
+            start = tuple(np.asarray(x, dtype=float) for x in state)
+            modal = modal_constants(coef, (start[0], start[1], *start[3:6]))
+            slow = slow_parts(coef, modal, start, positions, end=True)
+            return assemble(slow.map(lambda v: v[..., 0]), start, modal.d, positions)
+        t = np.asarray(t, dtype=float)
+        at_times = IntervalSampler(coef, state, positions)
+        blocks = [at_times(t[lo : lo + BLOCK]) for lo in range(0, max(t.size, 1), BLOCK)]
     if len(blocks) == 1:
         return blocks[0]
     return States(*(None if v[0] is None else np.concatenate(v) for v in zip(*blocks)))
@@ -142,6 +155,12 @@ def propagate_schedule(state0, body, schedule, t, *, burn=None, subdivide=1, nod
     error : ndarray
         The truncation estimate of the worst interval, per case.
     """
+    with np.errstate(**QUIET):
+        return _propagate_schedule(state0, body, schedule, t, burn, subdivide, nodes)
+
+
+def _propagate_schedule(state0, body, schedule, t, burn, subdivide, nodes):
+    """:func:`propagate_schedule`, inside its ``np.errstate``."""
     t = np.asarray(t, dtype=float)
     parts = intervals(schedule, burn, subdivide=subdivide)
     state = tuple(np.asarray(x, dtype=float) for x in state0)
@@ -269,6 +288,12 @@ def final_state(
         The truncation estimate of the worst interval, per case (see
         :class:`spinaxis.burn.forced.Coefficients`).
     """
+    with np.errstate(**QUIET):
+        return _final_state(state0, body, schedule, burn, positions, subdivide, nodes, order, estimate)
+
+
+def _final_state(state0, body, schedule, burn, positions, subdivide, nodes, order, estimate):
+    """:func:`final_state`, inside its ``np.errstate``."""
     per_case = burn is not None and np.ndim(burn.times) > 1
     parts = _case_intervals(schedule, burn, subdivide) if per_case else intervals(schedule, burn, subdivide=subdivide)
     state = tuple(np.asarray(x, dtype=float) for x in state0)
