@@ -23,7 +23,9 @@ exponential (with and without squarings).
 
 from __future__ import annotations
 
+import concurrent.futures
 import math
+import threading
 
 import casadi as ca
 import mpmath as mp
@@ -484,3 +486,34 @@ def test_nodes_that_overflow_give_a_non_finite_result_not_an_overflow_error(node
         out = dd_exp([(node, 1), (0.0, 2)], np.array([1.0, 10.0]))
     assert not np.any(np.isfinite(out))
     assert divdiff._squarings_for(np.array([math.inf, 0.4, 1.0])).tolist() == [0, 0, 1]
+
+
+class _EvictedAfterCheck(dict):
+    """The shared spec cache, emptied by another thread right after each membership test."""
+
+    def __contains__(self, key):
+        found = super().__contains__(key)
+        evictor = threading.Thread(target=self.clear)
+        evictor.start()
+        evictor.join()
+        return found
+
+
+def test_the_shared_spec_cache_survives_an_eviction_by_another_thread(monkeypatch):
+    # The closed form evaluates its blocks on a ThreadPoolExecutor (spinaxis.analytic); a check
+    # ("key in cache") then a read ("cache[key]") raised KeyError when another thread cleared the
+    # cache in between.  The eviction is forced at that moment, on every lookup.
+    monkeypatch.setattr(divdiff, "_SPEC_CACHE", _EvictedAfterCheck())
+    monkeypatch.setattr(divdiff, "_SPEC_CACHE_SIZE", 2)
+    t = np.linspace(0.0, 3.0, 7)
+    terms = [(1.0, [("W", 1), ("0", 1)]), (0.5, [("V", 1), ("0", 2)]), (2.0, [("W", 1), ("V", 1)])]
+
+    def combo(k):
+        w = 1.0 + 0.25 * (k % 3)
+        return ExpBasis({"0": 0.0, "W": 1j * w, "V": 1j * (w + 2.0)}, t).combo(terms)
+
+    expected = [combo(k) for k in range(3)]  # fills the cache
+    with concurrent.futures.ThreadPoolExecutor(4) as pool:
+        results = list(pool.map(combo, range(48)))
+    for k, got in enumerate(results):
+        np.testing.assert_array_equal(got, expected[k % 3])

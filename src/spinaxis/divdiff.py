@@ -328,6 +328,7 @@ def _dd_casadi(zs, ms, t, t_max):
 
 #: Residues of divided differences over scalar nodes, shared across calls
 #: (keyed by the node names, multiplicities and values; cleared when full).
+#: Threads share it: it is read with one ``get`` (a dict operation is atomic).
 _SPEC_CACHE: dict = {}
 _SPEC_CACHE_SIZE = 4096
 
@@ -537,8 +538,11 @@ class ExpBasis:
             # e.g. by a filter or an optimiser that keeps its body.
             shared = all(np.ndim(v) == 0 for v in values)
             shared_key = (tuple(spec), values) if shared else None
-            if shared_key is not None and shared_key in _SPEC_CACHE:
-                self._specs[memo] = _SPEC_CACHE[shared_key]
+            # One lookup, not a check and a read: the closed form evaluates its blocks on threads
+            # (spinaxis.analytic), and another one may clear the cache between the two.
+            cached = None if shared_key is None else _SPEC_CACHE.get(shared_key)
+            if cached is not None:
+                self._specs[memo] = cached
             else:
                 residues = list(zip(keys, self._residues(keys, [m for _, m in spec])))
                 pairs = tuple((min(a, b), max(a, b)) for i, a in enumerate(keys) for b in keys[i + 1 :])
