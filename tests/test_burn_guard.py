@@ -11,16 +11,18 @@ constant-mass body, the default burn and a body spun up by an axial torque.
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 import numpy as np
 import pytest
 
 import spinaxis
-from spinaxis import analytic
+from spinaxis import analytic, validity
 from spinaxis import burn as adiabatic
 from spinaxis.burn.series import Calculus, SeriesItem
-from spinaxis.errors import ModelError
+from spinaxis.errors import ModelError, ValidityWarning
+from spinaxis.scenario import loads_scenario
 
 SPIN_BODY = (10.0, 10.0, 16.0, 1.5, 100.0)  # kg m^2, N m s, kg
 
@@ -72,3 +74,97 @@ def test_no_runtime_warning_escapes_the_burn_kernels(name) -> None:
             analytic.final_state(state0, body, schedule, burn=burn)
         with pytest.raises(ModelError):
             analytic.propagate_schedule(state0, body, schedule, t, burn=burn)
+
+
+#: Initial spins of the sweep, rad/s: no spin up to the nominal spin of the default scenario.
+SPINS = (0.0, 1e-9, 1e-6, 1e-4, 1e-3, 1e-2, 0.1, 1.0, 6.2832)
+#: Slack for the reference's own error, as a fraction of the motion: the truth model at rtol 1e-10
+#: differs from the closed form by at most 2e-10 of the motion where both are exact (the rates of a
+#: symmetric body at constant mass).
+REFERENCE = 1e-8
+
+#: The axial-torque body: a gyrostat spun up by 1e-3 N m with a transverse force.
+AXIAL = """[body]
+inertia = [10.0, 10.0, 16.0]
+rotor_momentum = 1.5
+mass = 100.0
+[loads]
+torque = [0.0, 0.0, 1e-3]
+force = [1.25, 0.0, 0.0]
+[time]
+duration = 10.0
+steps = 201
+"""
+
+
+def _sweep_case(name):
+    if name == "constant-mass":  # the seed's closed form (no burn predictor): 10 s of the example
+        return dataclasses.replace(spinaxis.example_scenario("constant-mass"), duration=10.0, steps=401)
+    if name == "burn":  # the default burn and 10 s of coast
+        return dataclasses.replace(spinaxis.default_scenario(), duration=70.0, steps=701)
+    return loads_scenario(AXIAL)
+
+
+def _measured(closed, reference):
+    """Largest error of rates, attitude and velocity over the run, as fractions of their motion."""
+    out = {}
+    for name, k in zip(validity.QUANTITIES, (0, 3, 6)):
+        got, ref = closed[:, k] + 1j * closed[:, k + 1], reference[:, k] + 1j * reference[:, k + 1]
+        out[name] = np.max(np.abs(got - ref)) / np.max(np.abs(ref - ref[0]))
+    axial = np.max(np.abs(closed[:, 8] - reference[:, 8])) / np.ptp(reference[:, 8])
+    out["velocity"] = max(out["velocity"], axial)
+    return out
+
+
+@pytest.mark.parametrize("name", ["constant-mass", "burn", "axial"])
+def test_every_accepted_spin_is_within_its_own_estimate_and_refusal_is_monotone(name) -> None:
+    # The error the closed form reports is its small-angle estimate (traj.validity, a fraction of the
+    # motion of each quantity) plus the burn predictor's truncation estimate (traj.meta): the rates
+    # of a symmetric body have no small-angle term, their error in a burn is the truncation.
+    base = _sweep_case(name)
+    accepted = []
+    for r0 in SPINS:
+        scenario = dataclasses.replace(base, initial=dataclasses.replace(base.initial, rates=(0.01, 0.005, r0)))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ValidityWarning)
+            try:
+                closed = spinaxis.simulate(scenario, model="analytic")
+            except ModelError as exc:
+                assert "initial.rates[2]" in str(exc)
+                accepted.append(False)
+                continue
+        accepted.append(True)
+        reference = spinaxis.simulate(scenario, model="numeric", rtol=1e-10, atol=1e-12)
+        measured = _measured(closed.states, reference.states)
+        truncation = closed.meta["truncation"]
+        for quantity in validity.QUANTITIES:
+            reported = float(getattr(closed.validity, quantity)) + truncation
+            assert measured[quantity] <= reported + REFERENCE, (r0, quantity, measured[quantity], reported)
+    assert accepted[-1], "the nominal spin must be accepted"
+    first = accepted.index(True)
+    assert all(accepted[first:]), f"refused above an accepted spin: {dict(zip(SPINS, accepted))}"
+
+
+def test_a_series_cut_to_its_leading_term_at_a_slow_spin_is_refused() -> None:
+    # r0 = 1e-9 rad/s on the axial-torque body: round-off cuts the spin's series (phase rate i r) to
+    # its leading term; counted as exact, the estimate was the Chebyshev tail of r (0.99999 < 1) and
+    # the closed form was accepted with v2 = 1.25e7 m/s.  Its first term left out is 1e13 times the
+    # leading one.
+    scenario = loads_scenario(AXIAL.replace("[time]", "[initial]\nrates = [0.01, 0.005, 1e-9]\n[time]"))
+    with pytest.raises(ModelError, match=r"series diverges.*initial\.rates\[2\]"):
+        spinaxis.simulate(scenario, model="analytic")
+    state0, body = scenario.initial.as_tuple(), scenario.body.as_tuple()
+    _final, error = adiabatic.final_state(state0, body, scenario.schedule().kernel())
+    assert error > 1e6
+
+
+def test_a_short_step_cut_to_its_leading_term_still_sizes_its_truncation() -> None:
+    # A microsecond inside the default burn at its nominal spin: the series keep their leading term
+    # only, and the first term left out (relative to the leading one, times the reach 2 T |Lambda|)
+    # is the estimate: small, and not zero.
+    scenario = spinaxis.default_scenario()
+    body, burn = scenario.body.as_tuple(), scenario.burn()
+    _final, error = adiabatic.final_state(
+        scenario.initial.as_tuple(), body, [(30.0, 30.0 + 1e-6, (0.0,) * 6)], burn=burn
+    )
+    assert 1e-12 < float(error) < 1e-6

@@ -62,8 +62,9 @@ The series needs ``|mu|`` large against the coefficients' rates: ``Omega``,
 non-symmetric body), a stable spin (``Omega^2 > 0``), and coefficients that
 change slowly on the nutation time scale.  Each interval's
 ``error`` (:class:`~spinaxis.burn.forced.Coefficients`) is the size of the
-last kept term of every series relative to the first (and the Chebyshev
-tail of the phase rates): the estimate of the truncation error.
+last kept term of every series relative to the first (the first term left
+out where round-off keeps only the leading one; and the Chebyshev tail of
+the phase rates): the estimate of the truncation error.
 :func:`~spinaxis.burn.kernels.propagate_schedule` and
 :func:`~spinaxis.burn.kernels.final_state` return its worst value per
 case; an unstable spin gives an infinite estimate.  Nothing refines the

@@ -103,8 +103,9 @@ class Coefficients:
     axial_displacement : Parts or None
         ``Z_q``, ... of the axial displacement (None without positions).
     error : ndarray, shape ``cases``
-        Largest relative size of the last kept term of any series, and of
-        the Chebyshev tail of the phase rates: the truncation estimate.
+        Largest relative size of the last kept term of any series (of the
+        first term left out where round-off keeps only the leading one), and
+        of the Chebyshev tail of the phase rates: the truncation estimate.
     """
 
     a: Any

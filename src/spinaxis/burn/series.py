@@ -14,7 +14,8 @@ slow forcing ``h``; :meth:`Calculus.series` sums the adiabatic series
 
 (``docs/theory/burn.md``, eq. (eq-burn-series)) to :data:`ORDER` terms after
 the first, and records the size of the last kept term as the truncation
-estimate.  :func:`nodes_for` picks ``n`` for an interval.
+estimate (of the first term left out, where round-off keeps none after the
+leading one).  :func:`nodes_for` picks ``n`` for an interval.
 """
 
 from __future__ import annotations
@@ -192,7 +193,8 @@ class Calculus:
         The interval's Chebyshev basis.
     error : ndarray
         The largest relative size of the last kept term of any series so
-        far, per case: the truncation estimate.
+        far (of the first term left out where only the leading one is
+        kept), per case: the truncation estimate.
     """
 
     def __init__(self, half_length, nodes, order=ORDER, estimate=True):
@@ -253,7 +255,8 @@ class Calculus:
         terms, roundoff = self.terms(slowest)
         if not series:
             return PhaseRate(None, None, terms, roundoff)
-        step = _scaled(inverse, self._inverse_half_length) if terms else None
+        probed = self.estimate and self.order > 0  # a series cut to its leading term still sizes the next
+        step = _scaled(inverse, self._inverse_half_length) if terms or probed else None
         return PhaseRate(inverse, step, terms, roundoff)
 
     def terms(self, slowest):
@@ -262,8 +265,9 @@ class Calculus:
         Each differentiation on the nodes multiplies round-off by about
         ``n^2 / (T |mu|)``; on a short interval that growth would swamp the
         terms it adds, so the series stops before the round-off passes
-        :data:`ROUNDOFF` (the terms left out are then of the order of the
-        interval's length: an interval that short needs no more).
+        :data:`ROUNDOFF`.  The terms left out are small only if the rate is
+        fast against the changes of the forcing: :meth:`series` sizes the
+        first of them when none is kept.
 
         Parameters
         ----------
@@ -315,7 +319,9 @@ class Calculus:
         -----
         The series of one call are independent, so they share each
         differentiation: one product per term for all of them.  The size of
-        the last term, relative to the first (or to the item's
+        the last term (the first term left out when round-off keeps none
+        after the leading one: with a slow rate or a fast-changing forcing
+        it is as large as the leading term or larger), relative to the first (or to the item's
         :class:`Reference` when that is larger: a series whose whole
         contribution is small against its partner's, the conjugate mode of a
         nearly symmetric body), is the truncation estimate.  The estimate
@@ -351,14 +357,18 @@ class Calculus:
                 else:
                     first[index] = _size(total)
             n_terms = terms[index[0]]
-            if n_terms:
+            # Cut to its leading term by round-off: the first term left out is its truncation.
+            probe = not n_terms and estimate and self.order > 0
+            if n_terms or probe:
                 steps = [rates[i].step for i in index]
                 matrix = self.basis._derivative
                 term = total
-                for k in range(n_terms):
+                for k in range(max(n_terms, 1)):
                     term = _product(term, matrix)
                     for j, step in enumerate(steps):  # in place per item: no stacked copy of the steps
                         np.multiply(term[j], step, out=term[j])
+                    if probe:
+                        break  # sized only, not added
                     if k % 2:
                         total += term
                     else:
