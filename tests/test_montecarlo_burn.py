@@ -188,8 +188,8 @@ def test_burning_statistics_equal_the_case_by_case_simulate_reference(monkeypatc
     assert result.plan.n_chunks == 3
     assert set(result.deltas) == {*_INERTIAS, "lambda3", "p", "q", "r", "psi", "phi", "theta", *mc.MOTOR_PARAMETERS}
     reference = _reference(sc, result)
-    # The study's predictor settings (8 nodes, 2 adiabatic terms) against
-    # simulate's (up to 16 nodes, 3 terms): measured 2.7e-5 of each case's
+    # The study's predictor settings (5 nodes, 2 adiabatic terms) against
+    # simulate's (up to 10 nodes, 3 terms): measured 2.7e-5 of each case's
     # value at most.
     for name in METRIC_NAMES:
         np.testing.assert_allclose(result.metrics[name], reference[name], rtol=1e-4, atol=0, err_msg=name)

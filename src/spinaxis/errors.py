@@ -63,9 +63,12 @@ class ScenarioError(SpinaxisError, ValueError):
 class ModelError(SpinaxisError, ValueError):
     """A model was asked for something it cannot do.
 
-    Examples are an unknown model name, or a closed-form (analytic or linear)
-    model asked to handle an axial torque ``M3 != 0``, which only the
-    numerical truth model supports.
+    Examples are an unknown model name or option; a burn, or a spin changed
+    by an axial torque ``M3``, with too little spin for the burning closed
+    form, whose adiabatic series then diverges
+    (:data:`spinaxis.analytic.SERIES_LIMIT`); an ``M3`` given as a CasADi
+    symbol (it sets the spin history, so it must be a number); and a
+    closed-form result that overflowed.
     """
 
 

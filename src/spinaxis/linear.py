@@ -24,7 +24,9 @@ corrected (12)) written as ``x' = A x + B u``; its exact solution for constant
 inputs is the matrix exponential of the augmented matrix ``[[A, B], [0, 0]]``
 (Van Loan), which reproduces the closed forms of :mod:`spinaxis.analytic` to
 round-off.  The axial rate ``r`` stays ``r0``: an axial torque ``M3`` is not
-part of the model and raises :class:`~spinaxis.errors.ModelError`.
+part of the LTI model (:func:`propagate` raises
+:class:`~spinaxis.errors.ModelError`); :func:`propagate_schedule` takes one
+by freezing the model per interval, as for a burn.
 """
 
 from __future__ import annotations
@@ -537,12 +539,13 @@ def propagate_schedule(state0, body, schedule, t, *, burn=None, subdivide=FROZEN
     ----------
     state0 : sequence of 12 floats
         State at the schedule's start (rad/s, rad, m/s, m); its ``r`` is
-        ``r0`` throughout.
+        ``r0`` throughout unless a burn or an ``M3`` changes it.
     body : sequence of 5 floats
         ``D1, D2, D3`` (kg m^2), ``lam`` (N m s), ``mass`` (kg).
     schedule : sequence of (t_start, t_end, load)
         Contiguous segments (s) with constant loads ``(M1, M2, M3, f1, f2,
-        f3)`` (N m, N); every ``M3`` must be 0.
+        f3)`` (N m, N); an ``M3 != 0`` changes the spin, and the model is
+        then frozen per interval as with a burn.
     t : array_like, shape (N,)
         Output times (s, absolute), sorted, inside the schedule.
     burn : spinaxis.propulsion.Burn, optional

@@ -576,7 +576,7 @@ class Schedule(tuple):
 
     @property
     def has_axial_torque(self) -> bool:
-        """True if any segment has ``M3 != 0`` (closed forms cannot handle it)."""
+        """True if any segment has ``M3 != 0`` (the spin changes: the closed form is then :mod:`spinaxis.burn`'s)."""
         return any(seg.loads.torque[2] != 0.0 for seg in self)
 
 

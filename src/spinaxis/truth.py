@@ -16,7 +16,9 @@ the truth model"):
 
 It is the reference against which the closed forms (:mod:`spinaxis.analytic`)
 and the linear model (:mod:`spinaxis.linear`) are checked, and the only model
-that supports an axial torque ``M3 != 0`` and large angles.
+that supports large angles (the small-angle models take an axial torque
+``M3 != 0`` too: the closed form of :mod:`spinaxis.burn`, and the linear
+model frozen per interval).
 
 Conventions (docs/architecture.md): a state is the 12 components
 ``p, q, r, psi, phi, theta, v1, v2, v3, x1, x2, x3`` (rad/s, rad, m/s, m;

@@ -273,9 +273,8 @@ def final_state(
         :func:`spinaxis.burn.series.nodes_for`).
     order : int, optional
         Terms of each adiabatic series after the leading one (default
-        :data:`spinaxis.burn.series.ORDER`); a dispersion study may take 2 with 8 nodes (measured
-        on the default burn and a short and a long burn: rates within 1e-4,
-        attitude within 7e-4 of their motion).
+        :data:`spinaxis.burn.series.ORDER`); a dispersion study takes 2, with 5 nodes and no
+        estimate (:data:`spinaxis.montecarlo.motor.PREDICTOR`, where its accuracy is measured).
     estimate : bool, optional
         If False, skip the truncation estimate (the returned error is zero,
         infinite where the spin is unstable).
