@@ -25,7 +25,8 @@ through the linear dynamics that carry them:
 
 Each estimate is reported as a fraction of the motion of its quantity (the
 largest change from the initial value over the run), the measure the
-accuracy goals use.
+accuracy goals use.  It is infinite where the error cannot be formed (a NaN
+in the trajectory), and flagged.
 
 **Calibration.**  On 297 random constant-mass cases in two seeded draws
 (inertia asymmetry up to 5 %, ``D3/D1`` 0.3 to 1.8, spin 0.3 to 10 rad/s,
@@ -200,12 +201,19 @@ def _cumulative(values, t):
     return np.concatenate((np.zeros_like(values[:1]), np.cumsum(steps, axis=0)))
 
 
+def _ratio(error, change):
+    """``error / change``: zero where both are zero, infinite where only the change is.
+
+    Infinite too where either is NaN: an estimate that cannot be formed is
+    not a small one (a NaN fails ``change > 0`` and ``error > 0`` alike)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.where(change > 0, error / np.where(change > 0, change, 1.0), np.where(error > 0, np.inf, 0.0))
+    return np.where(np.isnan(error) | np.isnan(change), np.inf, out)
+
+
 def _fraction(error, values):
     """Largest ``error`` over the largest change of ``values`` from its start."""
-    motion = np.max(np.abs(values - values[:1]), axis=0)
-    worst = np.max(error, axis=0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(motion > 0, worst / np.where(motion > 0, motion, 1.0), np.where(worst > 0, np.inf, 0.0))
+    return _ratio(np.max(error, axis=0), np.max(np.abs(values - values[:1]), axis=0))
 
 
 def _split_nutation(t, z, nutation):
@@ -238,8 +246,12 @@ def _split_nutation(t, z, nutation):
 
 
 def _window(rate, step, n):
-    """Samples in one nutation period of ``rate`` (rad/s) at ``step`` (s), between 1 and ``n``."""
-    return int(np.clip(round(2.0 * np.pi / rate / step) if rate > 0 and step > 0 else n, 1, n))
+    """Samples in one nutation period of ``rate`` (rad/s) at ``step`` (s), between 1 and ``n``.
+
+    Compared as a float before the cast: a slow nutation or a tiny step makes
+    the period overflow to infinity, and the whole run is then one window."""
+    period = 2.0 * math.pi / rate / step if rate > 0 and step > 0 else math.inf
+    return max(1, round(period)) if period < n else n
 
 
 def _angles(psi, phi):
@@ -428,12 +440,6 @@ def _endpoint_rate_error(a, b, body, duration):
     rate = np.fmax(np.hypot(a[0], a[1]), np.hypot(b[0], b[1]))
     spin_error = np.abs(d2 - d1) / d3 * rate**2 * duration
     return rate, rate * np.abs((d3 - d1) / d1) * spin_error * duration
-
-
-def _ratio(error, change):
-    """``error / change``; where ``change`` is zero, infinite (or zero with no error)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(change > 0, error / np.where(change > 0, change, 1.0), np.where(error > 0, np.inf, 0.0))
 
 
 def warn(validity: Validity, *, stacklevel: int = 2) -> bool:
