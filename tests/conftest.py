@@ -8,9 +8,10 @@ tests of several modules that share a session fixture of this file run on one
 worker too.  Tests with only function-scoped fixtures go wherever a worker is
 free.
 
-The session fixtures here are the expensive objects that several modules
-read: the optimised designs of the two shipped scenarios and one run of
-``spinaxis demo``.  Each is defined once, here.
+The session fixtures here are expensive objects the suite reads in more
+than one test: the optimised designs of the two shipped scenarios (the
+optimiser tests) and one run of ``spinaxis demo`` (the command-line and the
+optimiser tests).  Each is defined once, here.
 """
 
 from __future__ import annotations
@@ -26,9 +27,9 @@ import pytest
 # One BLAS thread per process.  With a worker on every core, a multi-threaded
 # BLAS oversubscribes them, and its threads spin while they wait (the filters'
 # small matrix exponentials ran several times slower beside another worker
-# than alone).  Set here, before
-# pytest-xdist starts its workers and before any test starts a subprocess, so
-# all of them inherit it; a value the caller set is kept.
+# than alone).  Set here, before pytest-xdist starts its workers and before
+# any test starts a subprocess, so all of them inherit it; a value the
+# caller set is kept.
 for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_name, "1")
 
