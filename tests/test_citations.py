@@ -24,8 +24,6 @@ import re
 import subprocess
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 
 #: What is scanned: these tracked paths, and files with these endings.
@@ -50,14 +48,32 @@ _DEFINED_LABEL = re.compile(r"^\$\$\s*\((eq-[\w-]+)\)\s*$", re.M)
 _HEADING = re.compile(r"^#{1,6}\s+(.+?)\s*$", re.M)
 
 
+#: Folders of a tree that is not a git checkout that hold no source of the project.
+_NOT_SOURCE = ("_build", "generated", "__pycache__", ".ipynb_checkpoints", "results")
+
+
 def tracked_files() -> list[Path]:
-    """The tracked text files under :data:`SCANNED`, as absolute paths."""
+    """The tracked text files under :data:`SCANNED`, as absolute paths.
+
+    Outside a git checkout (an unpacked source tree) every file under
+    :data:`SCANNED` is read instead, build output left out."""
     try:
         run = subprocess.run(
             ["git", "ls-files", "-z", "--", *SCANNED], cwd=ROOT, capture_output=True, text=True, check=True
         )
-    except (OSError, subprocess.CalledProcessError) as exc:
-        pytest.skip(f"not a git checkout ({exc})")
+    except (OSError, subprocess.CalledProcessError):
+        found = []
+        for name in SCANNED:
+            where = ROOT / name
+            paths = [where] if where.is_file() else sorted(where.rglob("*"))
+            found += [
+                path
+                for path in paths
+                if path.is_file()
+                and path.name.endswith(SUFFIXES)
+                and not set(path.relative_to(ROOT).parts) & set(_NOT_SOURCE)
+            ]
+        return found
     names = [name for name in run.stdout.split("\0") if name.endswith(SUFFIXES)]
     return [ROOT / name for name in names if (ROOT / name).is_file()]
 
@@ -141,3 +157,17 @@ def test_the_checks_catch_what_they_are_for(tmp_path: Path) -> None:
         f'{seed} has no section "No such section"',
         "no page of docs/ labels the equation (eq-no-such-label)",
     ]
+
+
+def test_outside_a_git_checkout_every_source_file_is_read(monkeypatch) -> None:
+    """Without git the walk reads the folders themselves: the same source files, no build output."""
+    tracked = set(tracked_files())
+
+    def no_git(*args, **kwargs):
+        raise OSError("git: not found")
+
+    monkeypatch.setattr(subprocess, "run", no_git)
+    walked = set(tracked_files())
+    assert Path(__file__).resolve() in walked
+    assert tracked <= walked
+    assert not any("_build" in path.parts for path in walked)
