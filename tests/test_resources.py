@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ctypes
 import os
 import stat
 import subprocess
@@ -196,8 +197,9 @@ def test_a_chunk_reuses_the_memory_its_kernels_freed() -> None:
         assert run.returncode == 0, run.stderr
         return int(run.stdout)
 
-    if not resources.reuse_freed_memory():
-        pytest.skip("not glibc")
+    if not hasattr(ctypes.CDLL(None), "gnu_get_libc_version"):
+        pytest.skip("the C library is not glibc: reuse_freed_memory leaves its allocator alone")
+    assert resources.reuse_freed_memory() is True  # on glibc the settings must take
     default, reused = faults("default"), faults("reuse")
     assert default > 4000
     assert reused < default / 4

@@ -84,11 +84,9 @@ def reuse_freed_memory() -> bool:
     numpy takes every large temporary from the C allocator.  With glibc's
     defaults a block of a few hundred kB is mapped on its own and unmapped
     when freed, or trimmed off the top of the heap, so the next temporary of
-    the same size faults in fresh zeroed pages.  In the Monte Carlo's closed
-    form that was 12 000 page faults per chunk of 32768 cases and two thirds
-    of its time (measured on the 2-core machine: 55 ms per chunk, 17 ms
-    without the faults).  After this call, requests below
-    :data:`HEAP_REQUESTS` come from the heap, and the heap gives memory back
+    the same size faults in fresh zeroed pages: in the Monte Carlo's closed
+    form, most of its time (docs/benchmarks.md, "The Monte Carlo").  After
+    this call, requests below :data:`HEAP_REQUESTS` come from the heap, and the heap gives memory back
     to the system only beyond :data:`KEEP_FREE` free at its top: the process
     keeps up to that much freed memory per allocator arena (one per thread
     that allocates) for its next temporaries.  The setting lasts as long as
