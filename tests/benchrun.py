@@ -10,10 +10,9 @@ they run on one worker and the script still runs once.
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
 from pathlib import Path
+
+from clirun import run_script
 
 __all__ = ["BENCHMARKS", "quick_run"]
 
@@ -46,13 +45,6 @@ def quick_run(script: str, out: Path, timeout: float = 300.0) -> tuple[str, dict
     data : dict
         The JSON results.
     """
-    result = subprocess.run(
-        [sys.executable, str(BENCHMARKS / script), "--quick", "--out", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        check=False,
-        env={**os.environ, **SMOKE_ENV},
-    )
+    result = run_script(BENCHMARKS / script, "--quick", "--out", str(out), timeout=timeout, env=SMOKE_ENV)
     assert result.returncode == 0, result.stderr
     return result.stdout, json.loads(out.read_text(encoding="utf-8"))

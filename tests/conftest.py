@@ -19,7 +19,6 @@ from __future__ import annotations
 import inspect
 import os
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -99,11 +98,7 @@ def default_design():
 def demo(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess]:
     """``spinaxis demo --out <folder>`` run once: the folder and the finished process."""
     out = tmp_path_factory.mktemp("demo") / "demo"
-    result = subprocess.run(
-        [sys.executable, "-m", "spinaxis", "demo", "--out", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        check=False,
-    )
+    from clirun import run_cli
+
+    result = run_cli("demo", "--out", str(out), timeout=600)
     return out, result

@@ -27,7 +27,6 @@ import math
 import re
 import signal
 import subprocess
-import sys
 import time
 from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
@@ -35,6 +34,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import clirun
 from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
 
@@ -261,14 +261,7 @@ def run_cli(
         The finished run (the caller checks the files of a run that exits 0).
     """
     try:
-        result = subprocess.run(
-            [sys.executable, "-m", "spinaxis", *args],
-            capture_output=True,
-            text=True,
-            cwd=cwd,
-            timeout=TIME_LIMIT,
-            env=env,
-        )
+        result = clirun.run_cli(*args, cwd=cwd, timeout=TIME_LIMIT, env=env)
     except subprocess.TimeoutExpired:
         raise AssertionError(f"hang: spinaxis {' '.join(args)}\ninput ({case.note}): {case.data[:400]!r}") from None
     where = f"spinaxis {' '.join(args)} -> {result.returncode}\nstderr: {result.stderr}\ninput ({case.note}): "

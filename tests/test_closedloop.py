@@ -10,11 +10,9 @@ attitude noise to about 0.02 m/s (docs/guide/closed-loop.md, "Measured").
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
+from clirun import run_cli
 
 from spinaxis import analytic, truth
 from spinaxis.controllers.feedback import closed_loop
@@ -181,21 +179,7 @@ def test_bad_loop_and_truth_input_names_the_field(tmp_path, section, field):
     assert err.value.field == field
     path = tmp_path / "bad.toml"
     path.write_text(CONSTANT_MASS_TOML + section)
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "spinaxis",
-            "closed-loop",
-            str(path),
-            "--out",
-            str(tmp_path / "r.csv"),
-            "--summary",
-            str(tmp_path / "s.json"),
-        ],
-        capture_output=True,
-        text=True,
-    )
+    proc = run_cli("closed-loop", str(path), "--out", str(tmp_path / "r.csv"), "--summary", str(tmp_path / "s.json"))
     assert proc.returncode == 2
     assert field in proc.stderr and proc.stderr.count("\n") == 1
 

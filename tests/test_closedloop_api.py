@@ -9,12 +9,11 @@ from __future__ import annotations
 import dataclasses
 import json
 import re
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 import test_closedloop
+from clirun import run_cli
 
 from spinaxis import truth
 from spinaxis.controllers.feedback import ClosedLoop, ClosedLoopResult, Metrics, closed_loop
@@ -362,9 +361,9 @@ def test_cli_quiet_writes_the_files_and_no_progress(tmp_path):
     path = tmp_path / "short.toml"
     path.write_text(MISMATCH)
     out, summary, plot = tmp_path / "run.csv", tmp_path / "summary.json", tmp_path / "fig.png"
-    command = [sys.executable, "-m", "spinaxis", "closed-loop", str(path), "--controller", "lqr", "--seed", "1"]
+    command = ["closed-loop", str(path), "--controller", "lqr", "--seed", "1"]
     command += ["--out", str(out), "--summary", str(summary), "--plot", str(plot), "--quiet"]
-    proc = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    proc = run_cli(*command)
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr == ""
     data = json.loads(summary.read_text())

@@ -10,11 +10,9 @@ at ignition (D1 +3 %, D2 -3 %) and at burnout (875 and 825 instead of
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
+from clirun import run_cli
 from test_closedloop import VELOCITY_SENSOR
 
 import spinaxis
@@ -129,9 +127,16 @@ def test_truth_motor_the_plant_cannot_carry_is_refused(tmp_path, text, field):
 def _assert_cli_refuses(tmp_path, text, field):
     path = tmp_path / "bad.toml"
     path.write_text(text)
-    command = [sys.executable, "-m", "spinaxis", "closed-loop", str(path), "--quiet"]
-    command += ["--out", str(tmp_path / "r.csv"), "--summary", str(tmp_path / "s.json")]
-    proc = subprocess.run(command, capture_output=True, text=True, timeout=120)
+    command = [
+        "closed-loop",
+        str(path),
+        "--quiet",
+        "--out",
+        str(tmp_path / "r.csv"),
+        "--summary",
+        str(tmp_path / "s.json"),
+    ]
+    proc = run_cli(*command, timeout=120)
     assert proc.returncode == 2, proc.stderr
     assert field in proc.stderr and proc.stderr.count("\n") == 1
 
@@ -302,8 +307,7 @@ def test_mpc_statistics_and_plant_on_the_burning_default(runs):
 
 def test_cli_flies_the_burning_default(tmp_path):
     out, summary = tmp_path / "run.csv", tmp_path / "summary.json"
-    command = [sys.executable, "-m", "spinaxis", "closed-loop", "--quiet", "--out", str(out), "--summary", str(summary)]
-    proc = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    proc = run_cli("closed-loop", "--quiet", "--out", str(out), "--summary", str(summary), timeout=600)
     assert proc.returncode == 0, proc.stderr
     assert "closed loop (mpc), 300 periods at 5 Hz" in proc.stdout
     import json

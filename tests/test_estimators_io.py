@@ -2,12 +2,9 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
+from clirun import run_cli
 
 import spinaxis
 from spinaxis.cli import main
@@ -26,12 +23,6 @@ from spinaxis.scenario import CONSTANT_MASS_TOML, loads_scenario
 
 HEADER = "t,gyro_p,gyro_q,gyro_r,att_psi,att_phi\n"
 GOOD_ROWS = "0.0,0.01,0.005,6.2832,0.0,0.0\n0.02,0.0099,0.0051,6.2832,,\n"
-
-
-def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "spinaxis", *args], capture_output=True, text=True, cwd=cwd, timeout=300
-    )
 
 
 # -- synthesis --------------------------------------------------------------------

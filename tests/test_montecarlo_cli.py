@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from clirun import run_cli
 
 from spinaxis import cli
 from spinaxis import montecarlo as mc
@@ -19,18 +20,13 @@ from spinaxis.scenario import CONSTANT_MASS_TOML, DEFAULT_SCENARIO_TOML, loads_s
 BODY = "[body]\ninertia = [1000.0, 1000.0, 1600.0]\nmass = 1200.0\n"
 
 
-def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "spinaxis", "montecarlo", *args],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        timeout=300,
-    )
+def run_montecarlo(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    """``spinaxis montecarlo ARGS`` (:func:`clirun.run_cli`)."""
+    return run_cli("montecarlo", *args, cwd=cwd)
 
 
 def test_outputs_stats_samples_and_figure(tmp_path) -> None:
-    result = run_cli(
+    result = run_montecarlo(
         "--cases",
         "3000",
         "--seed",
@@ -121,7 +117,7 @@ def test_a_relative_profile_is_found_next_to_the_scenario(tmp_path) -> None:
         '[initial]\nrates = [0.0, 0.0, 6.2832]\n[montecarlo]\ncases = 100\nprofile = "profile.csv"\n',
         encoding="utf-8",
     )
-    result = run_cli(str(folder / "mc.toml"), "--out", "stats.json", "--quiet", cwd=tmp_path)
+    result = run_montecarlo(str(folder / "mc.toml"), "--out", "stats.json", "--quiet", cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     stats = json.loads((tmp_path / "stats.json").read_text(encoding="utf-8"))
     assert stats["profile"] == str(folder / "profile.csv")
@@ -205,7 +201,7 @@ def test_bad_input_exits_2_with_one_line_naming_the_field(
 
 def test_bad_input_in_a_real_process_has_no_traceback(tmp_path) -> None:
     (tmp_path / "mc.toml").write_text(BODY + "[dispersions]\nangles = {uniform = [0.1, 0.2]}\n", encoding="utf-8")
-    result = run_cli("mc.toml", cwd=tmp_path)
+    result = run_montecarlo("mc.toml", cwd=tmp_path)
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
     assert result.stderr.splitlines() == [
@@ -215,12 +211,12 @@ def test_bad_input_in_a_real_process_has_no_traceback(tmp_path) -> None:
 
 
 def test_scheduler_and_workers_are_mutually_exclusive(tmp_path) -> None:
-    result = run_cli("--workers", "2", "--scheduler", "tcp://localhost:8786", cwd=tmp_path)
+    result = run_montecarlo("--workers", "2", "--scheduler", "tcp://localhost:8786", cwd=tmp_path)
     assert result.returncode == 2
     assert "not allowed with argument" in result.stderr
 
 
 def test_help_lists_the_command() -> None:
-    result = subprocess.run([sys.executable, "-m", "spinaxis", "--help"], capture_output=True, text=True, timeout=60)
+    result = run_cli("--help", timeout=60)
     assert "montecarlo" in result.stdout
     assert loads_scenario(BODY).raw.keys() == {"body", "charge", "loads", "initial", "time"}

@@ -12,9 +12,9 @@ from __future__ import annotations
 import ast
 import math
 import re
-import subprocess
-import sys
 from pathlib import Path
+
+from clirun import run_script
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text(encoding="utf-8")
@@ -35,9 +35,9 @@ def test_readme_names_the_two_commands() -> None:
 
 def test_readme_python_example_runs_as_written(tmp_path: Path) -> None:
     (example,) = _blocks("python")
-    run = subprocess.run(
-        [sys.executable, "-c", example], capture_output=True, text=True, timeout=120, cwd=tmp_path, check=False
-    )
+    script = tmp_path / "example.py"
+    script.write_text(example, encoding="utf-8")
+    run = run_script(script, timeout=120, cwd=tmp_path)
     assert run.returncode == 0, run.stderr
     lines = run.stdout.strip().splitlines()
     metrics = ast.literal_eval(lines[0])
