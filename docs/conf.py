@@ -31,6 +31,7 @@ extensions = [
     "sphinx.ext.mathjax",
     "sphinx.ext.viewcode",
     "numpydoc",
+    "spinaxis_numpydoc",
     "myst_nb",
     "sphinxcontrib.bibtex",
     "sphinx_copybutton",
