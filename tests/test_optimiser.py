@@ -165,7 +165,10 @@ def test_warm_start_reaches_the_same_optimum_in_fewer_iterations(constant_mass_d
 def test_closed_form_and_multiple_shooting_reach_the_same_optimum():
     scenario = _scenario(duration=15.0, extra="[control]\nsegments = 10\n")
     closed = optimise(scenario, verify=False)
-    baseline = solve_multiple_shooting(design_problem(scenario))
+    # The shooting chains integrate the linearised equations with CasADi's fixed-step RK4 (200 steps
+    # a piece, its default): an integration independent of the closed form, accurate to about 2e-7 of
+    # the cost here, and six times cheaper than CVODES with its second-order sensitivities.
+    baseline = solve_multiple_shooting(design_problem(scenario), integrator="rk")
     assert baseline["success"]
     assert baseline["cost"] == pytest.approx(closed.summary["cost"], rel=1e-6)
     np.testing.assert_allclose(baseline["torques"], closed.decision, atol=1e-4 * 50.0)
