@@ -353,6 +353,35 @@ def test_combo_matches_mpmath_at_single_times(name, r0, omega):
         assert abs(got - expected) < COMBO_TOL * size, t
 
 
+@pytest.mark.parametrize("name,r0,omega", SINGULAR_NODES, ids=[c[0] for c in SINGULAR_NODES])
+def test_scalar_combinations_equal_the_general_path_and_are_computed_once(name, r0, omega, monkeypatch):
+    """Scalar nodes at a scalar time take the divided differences one by one
+    from a shared cache: the same values as the general path (one-element
+    arrays, which do not take it) to 1e-14 of the summed sizes, and a second
+    combination over the same nodes and time, with other coefficients,
+    computes no divided difference again."""
+    monkeypatch.setattr(divdiff, "_SCALAR_CACHE", {})
+    computed = []
+    original = ExpBasis._combo_one
+    monkeypatch.setattr(ExpBasis, "_combo_one", lambda self, spec: computed.append(spec) or original(self, spec))
+    rng = np.random.default_rng(11)
+    z = node_values(r0, omega)
+    terms = closed_form_combination(rng)
+    for t in TIMES:
+        computed.clear()
+        got = complex(np.asarray(ExpBasis(z, t).combo(terms)))
+        general = complex(ExpBasis({k: np.atleast_1d(v) for k, v in z.items()}, np.atleast_1d(t)).combo(terms)[0])
+        _, size = combo_reference(terms, z, t)
+        assert abs(got - general) < 1e-14 * size, t
+        assert 0 < len(computed) <= len(terms)
+        computed.clear()
+        other = [(2.0 * coef - 1.0, spec) for coef, spec in terms]
+        again = complex(np.asarray(ExpBasis(z, t).combo(other)))
+        assert not computed, t
+        expected, size = combo_reference(other, z, t)
+        assert abs(again - expected) < COMBO_TOL * size, t
+
+
 def test_combo_runs_each_branch(monkeypatch):
     """Residues where the nodes are apart on the scale of the horizon, the
     Taylor series of the combination where they are close and t is short,

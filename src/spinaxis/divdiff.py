@@ -344,6 +344,11 @@ def _dd_casadi(zs, ms, t, t_max):
 #: Threads share it: it is read with one ``get`` (a dict operation is atomic).
 _SPEC_CACHE: dict = {}
 _SPEC_CACHE_SIZE = 4096
+#: Divided differences of scalar nodes at a scalar time (:meth:`ExpBasis._scalar_combo`),
+#: keyed by the node values, multiplicities and time; shared and cleared like
+#: :data:`_SPEC_CACHE`.
+_SCALAR_CACHE: dict = {}
+_SCALAR_CACHE_SIZE = 16384
 
 
 class ExpBasis:
@@ -546,6 +551,8 @@ class ExpBasis:
             for coef, spec in terms:
                 total = total + bk.Cplx.lift(coef) * self.combo([(1.0, spec)])
             return total
+        if self._all_scalar and all(np.ndim(c) == 0 for c, _ in terms):
+            return self._scalar_combo(terms)
         t = self.t
         polys = {}
         pairs = set()
@@ -572,6 +579,43 @@ class ExpBasis:
         total = np.array(total)
         total[flag] = self._stable(terms, sorted(used), shape, flag.ravel())
         return total
+
+    @cached_property
+    def _all_scalar(self):
+        """One body and one time: every node and ``t`` 0-d (a filter's or a loop's step)."""
+        return np.ndim(self.t) == 0 and all(np.ndim(z) == 0 for z in self.nodes.values())
+
+    def _scalar_combo(self, terms):
+        """:meth:`combo` of scalar nodes at a scalar time, from the divided differences one by one.
+
+        Each divided difference ``DD[nodes](e^{z t})`` depends on the node
+        values, their multiplicities and ``t`` alone, not on the
+        coefficients, so it is computed once (by :meth:`combo` of that one
+        term: the residues, or the stable form where the nodes are close)
+        and kept in :data:`_SCALAR_CACHE`.  A filter or a closed loop
+        propagates the same body over the same step again and again; there
+        the step costs a few dictionary reads instead of the series of the
+        stable form (milliseconds per step when the step is short beside
+        the node separations).
+        """
+        t = float(self.t)
+        total = 0.0
+        for coef, spec in terms:
+            key = (tuple((self.nodes[k], m) for k, m in spec), t)
+            value = _SCALAR_CACHE.get(key)
+            if value is None:
+                value = complex(self._combo_one(spec))
+                if len(_SCALAR_CACHE) >= _SCALAR_CACHE_SIZE:
+                    _SCALAR_CACHE.clear()
+                _SCALAR_CACHE[key] = value
+            total = total + coef * value
+        return np.asarray(total, dtype=complex)
+
+    def _combo_one(self, spec):
+        """``DD[spec](e^{z t})`` by the general path of :meth:`combo` (the node values of ``spec``)."""
+        single = ExpBasis({k: self.nodes[k] for k, _ in spec}, self.t, t_max=self.t_max)
+        single._all_scalar = False
+        return single.combo([(1.0, spec)])
 
     def _spec(self, spec):
         """Keys, per-node residue coefficients and node pairs of one divided
