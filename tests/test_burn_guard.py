@@ -6,7 +6,11 @@ tests check that it cannot be fooled: a NaN is no estimate (infinite, not
 zero), no RuntimeWarning escapes the kernels, and every result the closed
 form accepts is within its own reported error estimate of the truth model
 (``spinaxis.truth`` at rtol 1e-10), over a sweep of the initial spin on a
-constant-mass body, the default burn and a body spun up by an axial torque.
+constant-mass body, the default burn and a body spun up by an axial torque,
+with and without its rotor.  The reported estimate is the small-angle one
+(``traj.validity``) plus the truncation as a fraction of the same motion
+(:mod:`spinaxis.burn.accuracy`, ``docs/theory/burn.md``, eq.
+(eq-burn-reported)); refusal is monotone in the spin.
 """
 
 from __future__ import annotations
@@ -76,12 +80,17 @@ def test_no_runtime_warning_escapes_the_burn_kernels(name) -> None:
             analytic.propagate_schedule(state0, body, schedule, t, burn=burn)
 
 
-#: Initial spins of the sweep, rad/s: no spin up to the nominal spin of the default scenario.
-SPINS = (0.0, 1e-9, 1e-6, 1e-4, 1e-3, 1e-2, 0.1, 1.0, 6.2832)
+#: Initial spins of the sweep, rad/s: no spin up to the nominal spin of the default scenario, densest
+#: where the gyrostat without a rotor is refused (0.026 rad/s and below, eq. (eq-burn-reach)).
+SPINS = (0.0, 1e-9, 1e-6, 1e-4, 1e-3, 0.01, 0.02, 0.025, 0.03, 0.1, 0.3, 1.0, 6.2832)
 #: Slack for the reference's own error, as a fraction of the motion: the truth model at rtol 1e-10
 #: differs from the closed form by at most 2e-10 of the motion where both are exact (the rates of a
 #: symmetric body at constant mass).
 REFERENCE = 1e-8
+#: Spins that must be accepted: the default burn at 0.1 rad/s (its tail-off series' last term is 1.14
+#: times its first, over an interval that reaches 0.54 of its quasi-static scale in a run that reaches
+#: all of it), and every case at the nominal spin.
+ACCEPTED = {"burn": 0.1}
 
 #: The axial-torque body: a gyrostat spun up by 1e-3 N m with a transverse force.
 AXIAL = """[body]
@@ -95,6 +104,9 @@ force = [1.25, 0.0, 0.0]
 duration = 10.0
 steps = 201
 """
+#: The same body without its rotor: at 0.01 rad/s its nutation (0.006 rad/s) turns 0.09 rad in the
+#: 10 s run, and the closed form used to be accepted 1.02 times its attitude motion off.
+NO_ROTOR = AXIAL.replace("rotor_momentum = 1.5", "rotor_momentum = 0.0")
 
 
 def _sweep_case(name):
@@ -102,7 +114,11 @@ def _sweep_case(name):
         return dataclasses.replace(spinaxis.example_scenario("constant-mass"), duration=10.0, steps=401)
     if name == "burn":  # the default burn and 10 s of coast
         return dataclasses.replace(spinaxis.default_scenario(), duration=70.0, steps=701)
-    return loads_scenario(AXIAL)
+    return loads_scenario(AXIAL if name == "axial" else NO_ROTOR)
+
+
+def _with_spin(base, r0):
+    return dataclasses.replace(base, initial=dataclasses.replace(base.initial, rates=(0.01, 0.005, r0)))
 
 
 def _measured(closed, reference):
@@ -116,15 +132,29 @@ def _measured(closed, reference):
     return out
 
 
-@pytest.mark.parametrize("name", ["constant-mass", "burn", "axial"])
+def _reported(scenario, closed):
+    """The error the run reports: its small-angle estimate plus its truncation (eq. (eq-burn-reported))."""
+    fractions = adiabatic.truncation_fractions(
+        closed.t,
+        closed.states.T,
+        closed.meta["truncation"],
+        scenario.body.as_tuple(),
+        scenario.schedule().kernel(),
+        burn=scenario.burn(),
+    )
+    return adiabatic.reported_error(closed.validity, fractions)
+
+
+@pytest.mark.parametrize("name", ["constant-mass", "burn", "axial", "no-rotor"])
 def test_every_accepted_spin_is_within_its_own_estimate_and_refusal_is_monotone(name) -> None:
     # The error the closed form reports is its small-angle estimate (traj.validity, a fraction of the
-    # motion of each quantity) plus the burn predictor's truncation estimate (traj.meta): the rates
-    # of a symmetric body have no small-angle term, their error in a burn is the truncation.
+    # motion of each quantity) plus the burn predictor's truncation estimate (traj.meta) as a fraction
+    # of the same motion (spinaxis.burn.accuracy): the rates of a symmetric body have no small-angle
+    # term, their error in a burn is the truncation.
     base = _sweep_case(name)
     accepted = []
     for r0 in SPINS:
-        scenario = dataclasses.replace(base, initial=dataclasses.replace(base.initial, rates=(0.01, 0.005, r0)))
+        scenario = _with_spin(base, r0)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ValidityWarning)
             try:
@@ -136,13 +166,50 @@ def test_every_accepted_spin_is_within_its_own_estimate_and_refusal_is_monotone(
         accepted.append(True)
         reference = spinaxis.simulate(scenario, model="numeric", rtol=1e-10, atol=1e-12)
         measured = _measured(closed.states, reference.states)
-        truncation = closed.meta["truncation"]
+        reported = _reported(scenario, closed)
         for quantity in validity.QUANTITIES:
-            reported = float(getattr(closed.validity, quantity)) + truncation
-            assert measured[quantity] <= reported + REFERENCE, (r0, quantity, measured[quantity], reported)
+            bound = float(reported[quantity])
+            assert measured[quantity] <= bound + REFERENCE, (r0, quantity, measured[quantity], bound)
     assert accepted[-1], "the nominal spin must be accepted"
+    if name in ACCEPTED:
+        assert accepted[SPINS.index(ACCEPTED[name])], f"{name} refused at {ACCEPTED[name]} rad/s"
     first = accepted.index(True)
     assert all(accepted[first:]), f"refused above an accepted spin: {dict(zip(SPINS, accepted))}"
+
+
+def test_a_diverging_series_on_a_run_short_against_its_nutation_is_refused() -> None:
+    # The body without a rotor at 0.01 rad/s for 10 s: one interval, whose series' last term is 10
+    # times its first.  Weighted by the interval's reach (then 2 T min |Lambda| = 0.09) that read as
+    # 0.87 and was accepted, 1.02 times the attitude's motion and 1e3 times the axial velocity's off
+    # the truth model.  The run reaches no more of its quasi-static scale than its one interval (now
+    # 2 T min(|Lambda| + |r|) = 0.19), so its estimate is the unweighted ratio (eq. (eq-burn-reach)).
+    scenario = _with_spin(loads_scenario(NO_ROTOR), 0.01)
+    with pytest.raises(ModelError, match=r"series diverges.*initial\.rates\[2\]"):
+        spinaxis.simulate(scenario, model="analytic")
+    state0, body, schedule = scenario.initial.as_tuple(), scenario.body.as_tuple(), scenario.schedule().kernel()
+    _final, error = adiabatic.final_state(state0, body, schedule)
+    (a, b, load) = schedule[0]
+    coef = adiabatic.coefficients(state0[2], body, load, None, a, b)
+    assert coef.reach < 0.25 and float(error) == float(coef.error / coef.reach) > 5.0
+
+
+def test_a_tail_off_piece_is_weighted_by_its_reach_in_a_run_that_reaches_its_scale() -> None:
+    # The default burn at 0.1 rad/s: the 57 s burn reaches the whole of its quasi-static scale, the 3 s
+    # tail-off 0.54 of it, so the run's estimate is the tail-off's ratio (1.14) times 0.54 (eq.
+    # (eq-burn-reach)): accepted, and flagged by its small-angle estimate.
+    scenario = _with_spin(_sweep_case("burn"), 0.1)
+    state0, body, burn = scenario.initial.as_tuple(), scenario.body.as_tuple(), scenario.burn()
+    schedule = scenario.schedule().kernel()
+    _final, error = adiabatic.final_state(state0, body, schedule, burn=burn)
+    reaches, errors, state = [], [], tuple(np.asarray(x, dtype=float) for x in state0)
+    for a, b, load in adiabatic.intervals(schedule, burn)[:2]:  # the burn and the tail-off
+        coef = adiabatic.coefficients(state[2], body, load, burn, a, b)
+        reaches.append(float(coef.reach))
+        errors.append(float(coef.error))
+        state = tuple(adiabatic.propagate_interval(coef, state))
+    assert reaches[0] == 1.0 and 0.3 < reaches[1] < 0.8
+    assert 1.0 < errors[1] / reaches[1] < 1.5  # the tail-off's own ratio: diverging there
+    assert float(error) == max(errors) < analytic.SERIES_LIMIT
 
 
 def test_a_series_cut_to_its_leading_term_at_a_slow_spin_is_refused() -> None:
@@ -160,11 +227,15 @@ def test_a_series_cut_to_its_leading_term_at_a_slow_spin_is_refused() -> None:
 
 def test_a_short_step_cut_to_its_leading_term_still_sizes_its_truncation() -> None:
     # A microsecond inside the default burn at its nominal spin: the series keep their leading term
-    # only, and the first term left out (relative to the leading one, times the reach 2 T |Lambda|)
-    # is the estimate: small, and not zero.
+    # only, and the first term left out, relative to the leading one, is the estimate: small, and not
+    # zero.  In units of the interval's quasi-static scale (Coefficients.error, times the reach
+    # 2 T (|Lambda| + |r|) = 1e-5) it is below 1e-7; as a fraction of the step's own motion (the run is
+    # that one step) it is the ratio itself, 2e-3.
     scenario = spinaxis.default_scenario()
-    body, burn = scenario.body.as_tuple(), scenario.burn()
-    _final, error = adiabatic.final_state(
-        scenario.initial.as_tuple(), body, [(30.0, 30.0 + 1e-6, (0.0,) * 6)], burn=burn
-    )
-    assert 1e-12 < float(error) < 1e-6
+    body, burn, state0 = scenario.body.as_tuple(), scenario.burn(), scenario.initial.as_tuple()
+    step = (30.0, 30.0 + 1e-6, (0.0,) * 6)
+    _final, error = adiabatic.final_state(state0, body, [step], burn=burn)
+    coef = adiabatic.coefficients(state0[2], body, step[2], burn, step[0], step[1])
+    assert 1e-12 < float(coef.error) < 1e-7 and 1e-6 < float(coef.reach) < 1e-4
+    assert float(error) == float(coef.error / coef.reach)
+    assert 1e-4 < float(error) < 1e-2

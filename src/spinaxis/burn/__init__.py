@@ -54,6 +54,9 @@ Modules
     The slow parts at sample times and the state assembled from them.
 :mod:`~spinaxis.burn.kernels`
     The public kernels: intervals, trajectories, final states, affine maps.
+:mod:`~spinaxis.burn.accuracy`
+    The truncation as fractions of each quantity's motion, and the error a
+    closed-form run reports.
 
 Where it holds
 --------------
@@ -64,10 +67,16 @@ change slowly on the nutation time scale.  Each interval's
 ``error`` (:class:`~spinaxis.burn.forced.Coefficients`) is the size of the
 last kept term of every series relative to the first (the first term left
 out where round-off keeps only the leading one; and the Chebyshev tail of
-the phase rates): the estimate of the truncation error.
+the phase rates), times the interval's ``reach``: the truncation error in
+units of the quasi-static scale.
 :func:`~spinaxis.burn.kernels.propagate_schedule` and
-:func:`~spinaxis.burn.kernels.final_state` return its worst value per
-case; an unstable spin gives an infinite estimate.  Nothing refines the
+:func:`~spinaxis.burn.kernels.final_state` return its worst value over the
+largest reach of the run, per case: a fraction of the run's motion
+(``docs/theory/burn.md``, eq. (eq-burn-reach)); an unstable spin gives an
+infinite estimate.  :func:`~spinaxis.burn.accuracy.truncation_fractions`
+turns it into fractions of each quantity's motion and
+:func:`~spinaxis.burn.accuracy.reported_error` adds the small-angle
+estimate (eq. (eq-burn-reported)).  Nothing refines the
 intervals automatically (``subdivide`` cuts each thrust-table segment into
 equal parts).  :func:`spinaxis.analytic.propagate_schedule` refuses a
 result whose estimate reaches :data:`spinaxis.analytic.SERIES_LIMIT` with a
@@ -78,6 +87,7 @@ looking at the estimate.
 
 from __future__ import annotations
 
+from .accuracy import reported_error, truncation_fractions
 from .forced import Coefficients, Parts, coefficients
 from .kernels import (
     AFFINE_LOAD,
@@ -110,4 +120,6 @@ __all__ = [
     "final_state",
     "affine_map",
     "affine_final_state",
+    "truncation_fractions",
+    "reported_error",
 ]

@@ -34,6 +34,7 @@ from .series import (
     _reciprocal,
     _shifted_reciprocal,
     interval_nodes,
+    interval_reach,
 )
 
 __all__ = ["Parts", "Coefficients", "PhaseRates", "coefficients", "phase_rates", "forced_parts"]
@@ -105,7 +106,15 @@ class Coefficients:
     error : ndarray, shape ``cases``
         Largest relative size of the last kept term of any series (of the
         first term left out where round-off keeps only the leading one), and
-        of the Chebyshev tail of the phase rates: the truncation estimate.
+        of the Chebyshev tail of the phase rates, times :attr:`reach`: the
+        truncation error in units of the series' leading terms
+        (``docs/theory/burn.md``, eq. (eq-burn-reach)).
+    reach : ndarray, shape ``cases``
+        ``min(1, 2 T min(|Lambda| + |r|))``, in ``(0, 1]``: the share of its
+        quasi-static scale the interval's motion reaches
+        (:func:`spinaxis.burn.series.interval_reach`).  The run's estimate,
+        a fraction of its motion, is the worst ``error`` over the largest
+        ``reach`` (:func:`spinaxis.burn.series.run_truncation`).
     """
 
     a: Any
@@ -125,6 +134,7 @@ class Coefficients:
     displacement: Parts | None
     axial_displacement: Parts | None
     error: Any
+    reach: Any = 1.0
 
 
 class PhaseRates(NamedTuple):
@@ -391,12 +401,13 @@ def _coefficients(r_a, body, load, burn, a, b, nodes, order, positions, estimate
     )
 
     if estimate:
-        # A wrong quasi-static part moves the end state only through its change
-        # over the interval, which is about 2 T |mu| of it on a short interval.
-        reach = np.fmin(1.0, 2.0 * half_length * np.min(size, axis=-1))
+        # eq. (eq-burn-reach): the interval's error in units of its quasi-static scale; the run
+        # divides it by its own reach (spinaxis.burn.series.run_truncation).
+        reach = interval_reach(half_length, size, r)
         tails = np.fmax(basis.tail(modes.nutation_rate.imag), basis.tail(r))
-        error = np.fmax(calculus.error, tails) * np.where(np.isfinite(reach), reach, 1.0)
+        error = np.fmax(calculus.error, tails) * reach
     else:
+        reach = np.ones(np.shape(half_length))
         error = np.zeros(np.shape(half_length))  # no estimate: zero, or infinite where the spin is unstable (below)
     return Coefficients(
         a=a,
@@ -416,4 +427,5 @@ def _coefficients(r_a, body, load, burn, a, b, nodes, order, positions, estimate
         displacement=displacement,
         axial_displacement=axial_displacement,
         error=np.where(np.all(np.isfinite(modes.omega), axis=-1), error, np.inf),
+        reach=reach,
     )

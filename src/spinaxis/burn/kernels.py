@@ -29,7 +29,7 @@ from ..model import time_tolerance
 from ..quantities import States
 from .forced import Coefficients, coefficients
 from .sampler import BLOCK, IntervalSampler, assemble
-from .series import ORDER
+from .series import ORDER, run_truncation
 from .slow import modal_constants, slow_parts
 
 __all__ = [
@@ -153,7 +153,10 @@ def propagate_schedule(state0, body, schedule, t, *, burn=None, subdivide=1, nod
     States
         Each component of shape ``(N,) + cases``.
     error : ndarray
-        The truncation estimate of the worst interval, per case.
+        The truncation estimate, a fraction of the run's motion, per case:
+        the worst interval's, weighted by its reach against the run's
+        (:func:`spinaxis.burn.series.run_truncation`, ``docs/theory/burn.md``,
+        eq. (eq-burn-reach)).
     """
     with np.errstate(**QUIET):
         return _propagate_schedule(state0, body, schedule, t, burn, subdivide, nodes)
@@ -166,7 +169,7 @@ def _propagate_schedule(state0, body, schedule, t, burn, subdivide, nodes):
     state = tuple(np.asarray(x, dtype=float) for x in state0)
     cases = np.broadcast_shapes(*(np.shape(x) for x in (*state, *body)))
     out = [np.empty(t.shape + cases) for _ in range(12)]
-    error = np.zeros(cases)
+    error, reach = np.zeros(cases), np.zeros(cases)
     for k, (a, b, load) in enumerate(parts):
         last = k == len(parts) - 1
         sel = (t >= a) & ((t < b) | last) if k else (t < b) | last
@@ -175,6 +178,7 @@ def _propagate_schedule(state0, body, schedule, t, burn, subdivide, nodes):
         else:
             coef = coefficients(state[2], body, load, burn, a, b, nodes=nodes)
         error = np.fmax(error, coef.error)
+        reach = np.fmax(reach, coef.reach)
         at_times = None
         if np.any(sel):
             at_times = IntervalSampler(coef, state)
@@ -188,7 +192,7 @@ def _propagate_schedule(state0, body, schedule, t, burn, subdivide, nodes):
         if not last:
             new = propagate_interval(coef, state) if at_times is None else at_times.end()
             state = tuple(np.asarray(v) for v in new)
-    return States(*out), error
+    return States(*out), run_truncation(error, reach)
 
 
 def _blocks(index):
@@ -284,7 +288,9 @@ def final_state(
     States
         The final state, each component of the cases' shape.
     error : ndarray
-        The truncation estimate of the worst interval, per case (see
+        The truncation estimate, a fraction of the run's motion, per case:
+        the worst interval's, weighted by its reach against the run's
+        (:func:`spinaxis.burn.series.run_truncation`; see
         :class:`spinaxis.burn.forced.Coefficients`).
     """
     with np.errstate(**QUIET):
@@ -298,7 +304,7 @@ def _final_state(state0, body, schedule, burn, positions, subdivide, nodes, orde
     state = tuple(np.asarray(x, dtype=float) for x in state0)
     if not positions:
         state = (*state[:9], np.zeros(()), np.zeros(()), np.zeros(()))
-    error = np.zeros(())
+    error, reach = np.zeros(()), np.zeros(())
     for a, b, load in parts:
         coast = _coasting(burn, load, a, b, schedule)
         coef = coefficients(
@@ -319,9 +325,10 @@ def _final_state(state0, body, schedule, burn, positions, subdivide, nodes, orde
             new = (*new[:9], state[9], state[10], state[11])
         state = tuple(np.where(moving, n, s) for n, s in zip(new, state))
         error = np.fmax(error, np.where(moving, coef.error, 0.0))
+        reach = np.fmax(reach, np.where(moving, coef.reach, 0.0))
     if not positions:
         state = (*state[:9], None, None, None)
-    return States(*state), error
+    return States(*state), run_truncation(error, reach)
 
 
 #: Affine state components: for a given spin history the closed form is linear in these

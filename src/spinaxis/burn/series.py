@@ -15,7 +15,9 @@ slow forcing ``h``; :meth:`Calculus.series` sums the adiabatic series
 (``docs/theory/burn.md``, eq. (eq-burn-series)) to :data:`ORDER` terms after
 the first, and records the size of the last kept term as the truncation
 estimate (of the first term left out, where round-off keeps none after the
-leading one).  :func:`nodes_for` picks ``n`` for an interval.
+leading one).  :func:`nodes_for` picks ``n`` for an interval;
+:func:`interval_reach` and :func:`run_truncation` turn the intervals'
+estimates into the run's, a fraction of its motion (eq. (eq-burn-reach)).
 """
 
 from __future__ import annotations
@@ -38,6 +40,8 @@ __all__ = [
     "Calculus",
     "nodes_for",
     "interval_nodes",
+    "interval_reach",
+    "run_truncation",
 ]
 
 #: Chebyshev-Lobatto nodes per interval (the most :func:`~spinaxis.burn.series.nodes_for` picks).
@@ -472,3 +476,60 @@ def interval_nodes(r_a, body, half_length) -> int:
     if not np.any(moving):
         return 5
     return nodes_for(np.where(moving, half_length, np.inf), np.fmin(np.abs(nutation), np.abs(r_a)))
+
+
+def interval_reach(half_length, nutation_size, r):
+    r"""The share of its quasi-static scale an interval's motion reaches: ``min(1, 2 T min(|Lambda| + |r|))``.
+
+    ``docs/theory/burn.md``, eq. (eq-burn-reach).  A series truncated after
+    ``N`` terms misses ``int e^{Psi} L_N'``, at most ``2 T |mu| max|L_{N+1}|``:
+    on an interval short against ``1 / |mu|`` its error is the truncation
+    ratio times ``2 T |mu|`` of the leading term ``L_0``, and so is the
+    motion the series gives there.  ``|Lambda| + |r|`` bounds every phase
+    rate of the interval (``+-Lambda``, ``+-i r``, ``Lambda + i r``, ...).
+
+    Parameters
+    ----------
+    half_length : ndarray
+        ``T`` per case, s.
+    nutation_size : ndarray
+        ``|Lambda|`` at the nodes (a trailing node axis), 1/s.
+    r : ndarray
+        The spin rate at the nodes, rad/s.
+
+    Returns
+    -------
+    ndarray
+        In ``(0, 1]`` per case: 1 where the product is not a positive
+        number (no rate to weight by: the interval counts in full).
+    """
+    reach = 2.0 * half_length * np.min(nutation_size + np.abs(r), axis=-1)
+    return np.where(reach > 0, np.fmin(1.0, reach), 1.0)
+
+
+def run_truncation(error, reach):
+    r"""The run's truncation estimate, a fraction of its motion, from its intervals' worst error and reach.
+
+    ``docs/theory/burn.md``, eq. (eq-burn-reach): the worst interval's error
+    (its truncation ratio times its :func:`interval_reach`, in units of the
+    series' leading terms) over the largest reach of the run's intervals,
+    which scales the run's own motion.  A run of one interval gets its
+    truncation ratio unweighted; a short interval (a tail-off piece) inside
+    a run that reaches its quasi-static scale is weighted by its reach.
+
+    Parameters
+    ----------
+    error : ndarray
+        The largest :attr:`~spinaxis.burn.forced.Coefficients.error` of the
+        run's intervals, per case.
+    reach : ndarray
+        The largest :attr:`~spinaxis.burn.forced.Coefficients.reach` of the
+        run's moving intervals, per case (0 where none moves).
+
+    Returns
+    -------
+    ndarray
+        ``error / reach`` (``error`` where ``reach`` is 0); exactly
+        ``error`` where an interval reaches its whole quasi-static scale.
+    """
+    return error / np.where(reach > 0, reach, 1.0)
