@@ -259,4 +259,11 @@ def test_a_short_interval_keeps_its_digits(length) -> None:
     # own second-order term (it grows with the length, not with round-off).
     assert np.all(np.abs(got[:5] - ref[:5]) < 1e-9)
     assert np.all(np.abs(got[6:9] - ref[6:9]) < 1e-7)  # velocity, m/s
-    assert 0.0 <= float(np.max(error)) < 1e-3
+    # The estimate is a fraction of the step's own motion (docs/theory/burn.md, eq. (eq-burn-reach)):
+    # small, and above the measured error of the rates (1.6e-3 of their motion over 1 us, where the
+    # series keep their leading term only; 1e-4 over 1e-4 s).  In units of the quasi-static scale
+    # (the interval's Coefficients.error) it is below 1e-3 at every length.
+    motion = abs(complex(ref[0] - start[0], ref[1] - start[1]))
+    assert abs(complex(got[0] - ref[0], got[1] - ref[1])) / motion <= float(error) < 1e-2
+    coef = adiabatic.coefficients(start[2], body, NO_LOADS, burn, 30.0, 30.0 + length)
+    assert 0.0 <= float(coef.error) < 1e-3
