@@ -239,3 +239,23 @@ def test_a_short_step_cut_to_its_leading_term_still_sizes_its_truncation() -> No
     assert 1e-12 < float(coef.error) < 1e-7 and 1e-6 < float(coef.reach) < 1e-4
     assert float(error) == float(coef.error / coef.reach)
     assert 1e-4 < float(error) < 1e-2
+
+
+def test_the_reported_truncation_counts_the_tilt_carried_scale_of_the_velocity() -> None:
+    # eq. (eq-burn-reported) on a hand-made run: a tilt of 0.1 rad held for 10 s under a transverse
+    # force of 1 N on 100 kg, the axial velocity moving 1e-3 m/s and the transverse one 0.1 m/s.
+    t = np.linspace(0.0, 10.0, 11)
+    states = np.zeros((12, t.size))
+    states[3] = 0.1  # psi, rad
+    states[6] = 0.01 * t  # v1, m/s
+    states[8] = 1e-4 * t  # v3, m/s
+    schedule = [(0.0, 10.0, (0.0, 0.0, 0.0, 1.0, 0.0, 0.0))]
+    fractions = adiabatic.truncation_fractions(t, states, 0.01, SPIN_BODY, schedule)
+    assert fractions["rates"] == fractions["attitude"] == 0.01
+    # v3: 0.01 (1e-3 + 0.1 * 1 N / 100 kg * 10 s) / 1e-3 = 0.11; w carries no axial force: 0.01.
+    np.testing.assert_allclose(fractions["velocity"], 0.11, rtol=1e-12)
+    assert adiabatic.truncation_fractions(t, states, np.nan, SPIN_BODY, schedule)["velocity"] == np.inf
+    assert adiabatic.truncation_fractions(t, states, 0.0, SPIN_BODY, schedule)["velocity"] == 0.0
+    small_angle = validity.Validity(rates=0.0, attitude=0.02, velocity=0.5, threshold=validity.THRESHOLD)
+    reported = adiabatic.reported_error(small_angle, fractions)
+    np.testing.assert_allclose([reported[q] for q in validity.QUANTITIES], [0.01, 0.03, 0.61], rtol=1e-12)
