@@ -446,8 +446,11 @@ class Burn:
         consumed = (impulse0 + thrust0 * tau + 0.5 * slope * tau * tau) / self._impulse
         flow = thrust / (G0 * self.isp)
         rate = flow / self.propellant
-        inertia = tuple(d0 + consumed * (d1 - d0) for d0, d1 in zip(self.inertia0, self.inertia_bo))
-        inertia_rate = tuple(rate * (d1 - d0) for d0, d1 in zip(self.inertia0, self.inertia_bo))
+        # Written out per axis: the truth model calls this at every step of its
+        # right-hand side, where generator expressions cost more than the arithmetic.
+        (a1, a2, a3), (b1, b2, b3) = self.inertia0, self.inertia_bo
+        inertia = (a1 + consumed * (b1 - a1), a2 + consumed * (b2 - a2), a3 + consumed * (b3 - a3))
+        inertia_rate = (rate * (b1 - a1), rate * (b2 - a2), rate * (b3 - a3))
         le = self.le0 + consumed * (self.le_bo - self.le0)
         (dx, dy), (ax, ay) = self.offset, self.tilt
         transverse = flow * le * le

@@ -496,8 +496,9 @@ class _Piece:
         if self.burn is None:
             return self.body, self.load, NO_DRAG
         now = self.burn.state(t, self.coefficients)
-        body = (*now.inertia, self.body[3], now.mass)
-        load = tuple(a + b for a, b in zip(self.load, (*now.torque, *now.force)))
+        d, (m1, m2, m3), (f1, f2, f3), base = now.inertia, now.torque, now.force, self.load
+        body = (d[0], d[1], d[2], self.body[3], now.mass)
+        load = (base[0] + m1, base[1] + m2, base[2] + m3, base[3] + f1, base[4] + f2, base[5] + f3)
         return body, load, now.drag
 
 
