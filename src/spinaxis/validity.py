@@ -195,10 +195,18 @@ def check_initial(state0, *, prefix: str = "initial") -> None:
         )
 
 
-def _cumulative(values, t):
-    """``int_t0^t values`` by the trapezoid rule along the first axis."""
-    steps = 0.5 * (values[1:] + values[:-1]) * np.diff(t).reshape((-1,) + (1,) * (values.ndim - 1))
-    return np.concatenate((np.zeros_like(values[:1]), np.cumsum(steps, axis=0)))
+def _half_steps(t):
+    """``(t[k+1] - t[k]) / 2``, s: the weights of :func:`_cumulative`, formed once per estimate."""
+    return 0.5 * np.diff(t)
+
+
+def _cumulative(values, half):
+    """``int_t0^t values`` by the trapezoid rule along the first axis (``half`` from :func:`_half_steps`)."""
+    half = half.reshape((-1,) + (1,) * (values.ndim - 1))
+    out = np.empty(values.shape, dtype=np.result_type(values, half))
+    out[:1] = 0.0
+    np.cumsum((values[1:] + values[:-1]) * half, axis=0, out=out[1:])
+    return out
 
 
 def _ratio(error, change):
@@ -268,20 +276,24 @@ def _dropped_kinematics(p, r, psi, phi, trig=None):
     return n_psi + 1j * n_phi, axial / cp - r
 
 
-def _dropped_rotation(psi, phi, theta, force, trig=None):
+def _dropped_rotation(psi, phi, theta, force, trig=None, turn=None):
     """Exact minus first-order rotation (seed eq. (12)) of the body force, N.
 
-    Returns the transverse part as ``a1 + i a2`` and the axial part."""
+    Returns the transverse part as ``a1 + i a2`` and the axial part.  The
+    difference is formed term by term, ``a1 + i a2 = e^{i theta} (A + i B)``
+    with ``A = (cos phi - 1) f1 + (sin phi - phi) f3`` and ``B = sin psi sin
+    phi f1 + (cos psi - 1) f2 - (sin psi cos phi - psi) f3``, the exact
+    rotation less its first-order part in the same order as seed eq. (12)
+    (no large terms cancel).  ``turn`` is ``e^{i theta}`` when the caller
+    has it."""
     f1, f2, f3 = force
     cf, sf, cp, sp = _angles(psi, phi) if trig is None else trig
-    ct, st = np.cos(theta), np.sin(theta)
-    exact1 = (ct * cf - st * sp * sf) * f1 - st * cp * f2 + (ct * sf + st * sp * cf) * f3
-    exact2 = (st * cf + ct * sp * sf) * f1 + ct * cp * f2 + (st * sf - ct * sp * cf) * f3
-    exact3 = -cp * sf * f1 + sp * f2 + cp * cf * f3
-    b1, b2 = f1 + phi * f3, f2 - psi * f3
-    linear1, linear2 = ct * b1 - st * b2, st * b1 + ct * b2
-    linear3 = -phi * f1 + psi * f2 + f3
-    return (exact1 - linear1) + 1j * (exact2 - linear2), exact3 - linear3
+    if turn is None:
+        turn = np.exp(1j * np.asarray(theta, dtype=float))
+    along = (cf - 1.0) * f1 + (sf - phi) * f3
+    across = sp * sf * f1 + (cp - 1.0) * f2 - (sp * cf - psi) * f3
+    axial = (phi - cp * sf) * f1 + (sp - psi) * f2 + (cp * cf - 1.0) * f3
+    return turn * (along + 1j * across), axial
 
 
 def estimate(t, states, inertia, force, mass, *, lam=0.0, threshold: float = THRESHOLD) -> Validity:
@@ -318,47 +330,59 @@ def estimate(t, states, inertia, force, mass, *, lam=0.0, threshold: float = THR
     f1, f2, f3 = (np.asarray(f, dtype=float) for f in force)
     mass = np.asarray(mass, dtype=float)
     lam = np.asarray(lam, dtype=float)
+    half = _half_steps(t)
+    rates = p + 1j * q
 
     # Rates: the dropped asymmetric term moves the spin, and the spin the
-    # nutation phase (amplitude times phase).
-    spin_error = _cumulative(-(d2 - d1) * p * q / d3, t)  # signed: the oscillating part averages out
-    sensitivity = (d3 - d1) / d1  # d Omega / d r
-    phase_error = np.abs(_cumulative(sensitivity * spin_error, t))
-    nutation = np.abs(((d3 - d1) * r + lam) / d1)
-    forced, free = _split_nutation(t, p + 1j * q, nutation)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        shift = np.where(nutation > 0, np.abs(sensitivity * spin_error) / np.where(nutation > 0, nutation, 1.0), 0.0)
-    rate_error = np.maximum.accumulate(free, axis=0) * phase_error + np.abs(forced) * shift
+    # nutation phase (amplitude times phase).  An axisymmetric body drops
+    # nothing here: no error, and no error carried into the attitude.
+    asymmetry = (d2 - d1) / d3
+    if np.any(asymmetry != 0):
+        nutation = np.abs(((d3 - d1) * r + lam) / d1)
+        spin_error = _cumulative(-asymmetry * p * q, half)  # signed: the oscillating part averages out
+        sensitivity = (d3 - d1) / d1  # d Omega / d r
+        phase_error = np.abs(_cumulative(sensitivity * spin_error, half))
+        forced, free = _split_nutation(t, rates, nutation)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            shift = np.where(
+                nutation > 0, np.abs(sensitivity * spin_error) / np.where(nutation > 0, nutation, 1.0), 0.0
+            )
+        rate_error = np.maximum.accumulate(free, axis=0) * phase_error + np.abs(forced) * shift
+        # A rate error oscillates with the nutation (frequency Omega in the
+        # body), so it moves the attitude by about itself over |r -+ Omega|;
+        # never more than its integral.
+        detuning = np.fmin(np.abs(np.abs(r) - nutation), np.abs(r) + nutation)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            held = np.where(detuning > 0, rate_error / np.where(detuning > 0, detuning, 1.0), np.inf)
+        from_rates = np.fmin(_cumulative(rate_error, half), held)
+    else:
+        rate_error, from_rates = np.zeros(rates.shape), None
 
     # Attitude: the dropped kinematics through the linear attitude equation.
     trig = _angles(psi, phi)
     dropped, theta_dropped = _dropped_kinematics(p, r, psi, phi, trig)
-    turn = np.exp(1j * theta)
-    carried = _cumulative(turn * dropped, t)  # e^{i theta} dGamma, signed
-    # A rate error oscillates with the nutation (frequency Omega in the body),
-    # so it moves the attitude by about itself over |r -+ Omega|; never more
-    # than its integral.
-    detuning = np.fmin(np.abs(np.abs(r) - nutation), np.abs(r) + nutation)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        held = np.where(detuning > 0, rate_error / np.where(detuning > 0, detuning, 1.0), np.inf)
-    from_rates = np.fmin(_cumulative(rate_error, t), held)
-    attitude_error = np.abs(carried) + from_rates
-    theta_error = _cumulative(theta_dropped, t)
+    turn = np.empty(theta.shape, dtype=complex)
+    turn.real, turn.imag = np.cos(theta), np.sin(theta)
+    carried = _cumulative(turn * dropped, half)  # e^{i theta} dGamma, signed
+    attitude_error = np.abs(carried) if from_rates is None else np.abs(carried) + from_rates
+    theta_error = _cumulative(theta_dropped, half)
 
     # Velocity: the dropped rotation plus the attitude and spin-angle errors
     # carried through the linear rotation.
-    rotation_w, rotation_3 = _dropped_rotation(psi, phi, theta, (f1, f2, f3), trig)
     f_c = f1 + 1j * f2
     tilt = psi + 1j * phi
-    gamma_error = np.conj(turn) * carried
+    rotation_w, rotation_3 = _dropped_rotation(psi, phi, theta, (f1, f2, f3), trig, turn)
     accel_w = rotation_w - 1j * f3 * carried + 1j * theta_error * turn * (f_c - 1j * f3 * tilt)
-    accel_3 = rotation_3 - np.imag(np.conj(f_c) * gamma_error)
-    w_error = np.abs(_cumulative(accel_w / mass, t)) + _cumulative(np.abs(f3) * from_rates / mass, t)
-    v3_error = np.abs(_cumulative(accel_3 / mass, t)) + _cumulative(np.abs(f_c) * from_rates / mass, t)
+    accel_3 = rotation_3 - np.imag(np.conj(f_c) * (np.conj(turn) * carried))
+    w_error = np.abs(_cumulative(accel_w / mass, half))
+    v3_error = np.abs(_cumulative(accel_3 / mass, half))
+    if from_rates is not None:
+        w_error = w_error + _cumulative(np.abs(f3) * from_rates / mass, half)
+        v3_error = v3_error + _cumulative(np.abs(f_c) * from_rates / mass, half)
 
     return Validity(
-        rates=SAFETY * _fraction(rate_error, p + 1j * q),
-        attitude=SAFETY * _fraction(attitude_error, psi + 1j * phi),
+        rates=SAFETY * _fraction(rate_error, rates),
+        attitude=SAFETY * _fraction(attitude_error, tilt),
         velocity=SAFETY * np.fmax(_fraction(w_error, v1 + 1j * v2), _fraction(v3_error, v3)),
         threshold=float(threshold),
         method="trajectory",
@@ -489,8 +513,11 @@ def of_run(t, states, body, schedule, *, burn=None, threshold: float = THRESHOLD
 
     t = np.asarray(t, dtype=float)
     lead = (-1,) + (1,) * (np.ndim(states[0]) - 1)
-    loads = loads_at(schedule, t)
-    force = [loads[:, 3 + k].reshape(lead) for k in range(3)]
+    if len(schedule) == 1:  # constant loads: the same force at every sample
+        force = [float(v) for v in schedule[0][2][3:6]]
+    else:
+        loads = loads_at(schedule, t)
+        force = [loads[:, 3 + k].reshape(lead) for k in range(3)]
     inertia, mass = body[:3], body[4]
     if burn is not None:
         now = burn.at(t)
