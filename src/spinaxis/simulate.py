@@ -24,7 +24,17 @@ from .errors import ModelError, ScenarioError, UnstableSpinWarning
 from .scenario import Scenario
 from .trajectory import Trajectory
 
-__all__ = ["CHUNK", "MODELS", "MODEL_OPTIONS", "simulate", "simulate_chunks", "validity_grid"]
+__all__ = [
+    "CHUNK",
+    "MIN_SAMPLES",
+    "MODELS",
+    "MODEL_OPTIONS",
+    "PER_PERIOD",
+    "PER_SEGMENT",
+    "simulate",
+    "simulate_chunks",
+    "validity_grid",
+]
 
 #: Samples per piece of :func:`simulate_chunks` (about 100 MiB on the way
 #: through a model).
@@ -157,18 +167,54 @@ def simulate(
     grid = _time_grid(scenario, t)
     traj = run.trajectory(run.state0, grid)
     if run.small_angle:
-        # The estimate integrates along the run: on a grid that misses the
-        # start or does not resolve the spin, take it from a grid that does.
-        fine = validity_grid(scenario)
-        source = traj
-        if grid[0] > run.schedule[0][0] or (grid.size > 1 and np.max(np.diff(grid)) > 1.5 * fine[1]) or grid.size < 3:
-            source = run.trajectory(run.state0, fine)
-        traj.validity = _validity().of_run(
-            source.t, source.states.T, run.body5, run.schedule, burn=run.burn, threshold=threshold
-        )
+        # The estimate is smooth: it takes a grid that resolves the motion it
+        # integrates (from the start of the run to the last sample asked
+        # for), not the samples asked for.
+        fine = _validity_grid(scenario, run.schedule, grid[-1], PER_PERIOD, CHUNK)
+        t_guard, states = _guard_samples(run, traj, fine)
+        traj.validity = _validity().of_run(t_guard, states, run.body5, run.schedule, burn=run.burn, threshold=threshold)
         _validity().warn(traj.validity, stacklevel=2)
     run.warn_unstable(traj)
     return traj
+
+
+def _guard_samples(run: _Run, traj: Trajectory, fine: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The closed form on the validity grid ``fine``: the run's own samples where they hold it.
+
+    When the run starts where the schedule does and every ``k``-th of its
+    samples (and its last) are no further apart than the step of ``fine``
+    and at least half that step (a uniform grid at least as fine), those
+    samples are taken; otherwise the kernel runs again on ``fine``.
+
+    Returns
+    -------
+    t : ndarray, shape (M,)
+        s.
+    states : list of 12 ndarray, shape (M,)
+        The kernel's state order.
+    """
+    t = traj.t
+    n = fine.size
+    step = float(fine[-1] - fine[0]) / (n - 1)
+    if t.size >= n and t[0] <= run.schedule[0][0] and step > 0:
+        stride = (t.size - 1) // (n - 1)
+        index = np.arange(0, t.size, stride)
+        if index[-1] != t.size - 1:
+            index = np.append(index, t.size - 1)
+        gaps = np.diff(t[index])
+        if np.max(gaps) <= step * (1.0 + 1e-12) and np.min(gaps[:-1], initial=step) >= 0.5 * step:
+            return t[index], _columns(traj, index)
+    return fine, _columns(run.trajectory(run.state0, fine), slice(None))
+
+
+def _columns(traj: Trajectory, index) -> list[np.ndarray]:
+    """The 12 states of ``traj`` at ``index``, in the kernel's order, without stacking the rest."""
+    three = [traj.p, traj.q, traj.r, traj.psi, traj.phi, traj.theta]
+    return (
+        [c[index] for c in three]
+        + [traj.velocity[index, k] for k in range(3)]
+        + [traj.position[index, k] for k in range(3)]
+    )
 
 
 def _check_model(scenario: Scenario, model: str, options: dict[str, Any]) -> None:
@@ -313,29 +359,85 @@ def simulate_chunks(
         state, start = piece.state_at(-1), float(times[-1])
 
 
-def validity_grid(scenario: Scenario, *, per_period: int = 40, limit: int = CHUNK) -> np.ndarray:
-    """A grid that resolves the spin and the nutation, for the validity estimate of a long run.
+#: Samples of the validity estimate per period of the fastest motion it
+#: integrates, ``|r| + |Omega|`` (:func:`validity_grid`).  Against the same
+#: estimate on a grid 8x finer it is within 1.5 % on seeded constant-mass and
+#: burning cases (``tests/test_simulate.py``).
+PER_PERIOD = 16
+
+#: Samples of that grid per segment of a thrust table, so that ignition,
+#: burnout and each knot fall between close samples.
+PER_SEGMENT = 8
+
+#: Fewest samples of the validity grid (a run shorter than a period).
+MIN_SAMPLES = 129
+
+
+def validity_grid(
+    scenario: Scenario, *, end: float | None = None, per_period: int = PER_PERIOD, limit: int = CHUNK
+) -> np.ndarray:
+    """The grid of the validity estimate: it resolves the motion the estimate integrates, no more.
+
+    The estimate (:func:`spinaxis.validity.estimate`) integrates the dropped
+    terms of the closed form along the run; they turn at the spin ``r``,
+    the nutation ``Omega`` and their sum and difference
+    (docs/theory/seed-model.md, "The small-angle closed forms"), so
+    ``per_period`` samples of the period of ``|r| + |Omega|`` resolve them.
+    With a burn, ``r`` is taken at its largest (the axial momentum
+    ``D3 r`` kept while ``D3`` falls to burnout, plus the schedule's largest
+    axial torque over the run) and ``Omega`` at the ignition and burnout
+    inertias, and each segment of the thrust table gets at least
+    :data:`PER_SEGMENT` samples.  The grid is independent of the samples
+    the user asked for.
 
     Parameters
     ----------
     scenario : Scenario
         The run.
+    end : float, optional
+        Last time of the estimate, s (default the scenario's duration).
     per_period : int, optional
-        Samples per period of the faster of the spin and the nutation.
+        Samples per period of ``|r| + |Omega|``.
     limit : int, optional
-        At most this many samples (and at least 2001, or the scenario's own
-        steps when fewer).
+        At most this many samples (and at least :data:`MIN_SAMPLES`).
 
     Returns
     -------
     ndarray
-        ``linspace(0, duration, n)``, s.
+        ``linspace(0, end, n)``, s.
     """
+    return _validity_grid(scenario, scenario.schedule().kernel(), end, per_period, limit)
+
+
+def _validity_grid(scenario: Scenario, schedule, end: float | None, per_period: int, limit: int) -> np.ndarray:
+    """:func:`validity_grid` with the scenario's kernel schedule already formed."""
+    span = scenario.duration if end is None else float(end)
+    wanted = span * _fastest(scenario, schedule, span) / (2 * np.pi) * per_period  # a float: it may overflow
+    motor = scenario.propulsion
+    if motor is not None:
+        knots = motor.times
+        lengths = np.diff(knots[knots < span])
+        if lengths.size and np.min(lengths) > 0:
+            wanted = max(wanted, span / float(np.min(lengths)) * PER_SEGMENT)
+    samples = max(MIN_SAMPLES, math.ceil(wanted) + 1) if wanted < limit else limit
+    return np.linspace(0.0, span, samples)
+
+
+def _fastest(scenario: Scenario, schedule, span: float) -> float:
+    """``|r| + |Omega|`` at the fastest the run may reach, rad/s (:func:`validity_grid`)."""
     from .analytic import nutation_frequency
 
     body5 = scenario.body.as_tuple()
-    r0 = scenario.initial.as_tuple()[2]
-    fastest = max(abs(r0), abs(complex(nutation_frequency(body5, r0))), 1e-3)
-    wanted = scenario.duration * fastest / (2 * np.pi) * per_period  # a float: it may overflow (a tiny D1)
-    samples = max(2001, math.ceil(wanted)) if wanted <= limit else limit
-    return np.linspace(0.0, scenario.duration, min(scenario.steps, samples))
+    r0 = abs(scenario.initial.as_tuple()[2])
+    d3_low = body5[2]
+    inertias = [body5[:3]]
+    motor = scenario.propulsion
+    if motor is not None:
+        inertias.append(tuple(motor.inertia_burnout))
+        d3_low = min(d3_low, motor.inertia_burnout[2])
+    axial = max((abs(float(load[2])) for _, _, load in schedule), default=0.0)
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        spin = r0 * body5[2] / d3_low + axial * span / d3_low
+        nutation = max(abs(complex(nutation_frequency((*d, *body5[3:]), spin))) for d in inertias)
+    fastest = spin + nutation
+    return fastest if fastest == fastest else math.inf  # NaN (inf - inf in a huge frequency): the limit
