@@ -2,21 +2,31 @@
 """Benchmark of the closed form against the truth model and the phasor floor.
 
 Two comparisons on the default scenario (``spinaxis.example_scenario("constant-mass")``),
-measured in one run:
+measured in one run, each for the bare kernel and for what a user calls:
+
+* the **kernel**, :func:`spinaxis.analytic.propagate_schedule`;
+* **simulate**, ``spinaxis.simulate(scenario, model="analytic", t=t)``: the
+  kernel, the checks and the Trajectory, and the validity guard (the
+  estimate of the closed form's own error, :func:`spinaxis.validity.of_run`
+  on the bounded grid of :func:`spinaxis.simulate.validity_grid`).  The guard
+  cannot be switched off, so it is also timed alone on the same run
+  (``guard_s``); simulate without it is about ``simulate_s - guard_s``.
 
 1. **Closed form vs truth model**, the same 12 outputs at N time points:
-   :func:`spinaxis.analytic.propagate_schedule` against
-   :func:`spinaxis.truth.propagate_schedule` (``solve_ivp``, DOP853, rtol 1e-10,
-   atol 1e-12, ``t_eval`` of N points), for N = 1e3, 1e4, 1e5.
-   Goal: at least 100x faster at N = 1e4.
-2. **Closed form vs the phasor floor** at N = 1e6: the closed form against a
-   bare numpy evaluation of the four phasors ``exp(i w t)`` it needs,
-   ``w`` in ``{Omega, r0 + Omega, r0, r0 - Omega}``.  No implementation of
-   the solution can do less work than evaluating those.
-   Goal: the closed form within 4x of the floor.
+   against :func:`spinaxis.truth.propagate_schedule` (``solve_ivp``, DOP853,
+   rtol 1e-10, atol 1e-12, ``t_eval`` of N points), for N = 1e3, 1e4, 1e5.
+   Goals at N = 1e4: the kernel and simulate at least 100x faster.
+2. **Closed form vs the phasor floor** at N = 1e6: against a bare numpy
+   evaluation of the four phasors ``exp(i w t)`` the solution needs, ``w`` in
+   ``{Omega, r0 + Omega, r0, r0 - Omega}``.  No implementation of the
+   solution can do less work than evaluating those.
+   Goals: the kernel within 4x of the floor, simulate within 3x.
+
+A further goal: the guard costs at most 10 % of simulate, at 1e4 and at 1e6
+points.
 
 Times are the best of k runs of :func:`time.perf_counter` (k is smaller for
-the slow truth model).  The script prints a table with PASS/FAIL for the two
+the slow truth model), all ratios between timings of the same run.  The script prints a table with PASS/FAIL for the two
 goals and writes the figures as JSON.  It is a script, not a test: timing
 depends on the machine, so nothing fails on a slow run unless ``--strict``.
 
@@ -28,14 +38,18 @@ Usage::
 
 from __future__ import annotations
 
+import importlib
 import sys
 from pathlib import Path
 
 import numpy as np
 from _harness import best_of, machine_meta, run_main
 
-from spinaxis import analytic, example_scenario, truth
+from spinaxis import analytic, example_scenario, simulate, truth, validity
 from spinaxis.quantities import STATE_NAMES
+
+#: The module of :func:`spinaxis.simulate` (the function shadows it on the package).
+_simulate = importlib.import_module("spinaxis.simulate")
 
 #: Truth-model settings of the comparison (the speed-up goal is stated at these).
 RTOL = 1e-10
@@ -52,8 +66,12 @@ QUICK_FLOOR_POINTS = 10_000
 #: Goals: closed form at least this much faster than solve_ivp at this N ...
 SPEEDUP_GOAL = 100.0
 SPEEDUP_GOAL_POINTS = 10_000
-#: ... and at most this many times the phasor floor at FLOOR_POINTS.
+#: ... and at most this many times the phasor floor at FLOOR_POINTS (the
+#: kernel; simulate, guard on).
 FLOOR_GOAL = 4.0
+SIMULATE_FLOOR_GOAL = 3.0
+#: The validity guard at most this fraction of simulate.
+GUARD_SHARE_GOAL = 0.10
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "core.json"
 
@@ -86,6 +104,8 @@ class _Case:
 
     def __init__(self):
         scenario = example_scenario("constant-mass")
+        self.scenario = scenario
+        self.run = _simulate._Run(scenario, "analytic", {})
         self.state0 = scenario.initial.as_tuple()
         self.body5 = scenario.body.as_tuple()
         self.schedule = scenario.schedule().kernel()
@@ -94,6 +114,14 @@ class _Case:
     def closed(self, t):
         """Closed-form states at ``t`` (s), a tuple of 12 arrays."""
         return analytic.propagate_schedule(self.state0, self.body5, self.schedule, t)
+
+    def simulated(self, t):
+        """``spinaxis.simulate`` of the scenario at ``t`` (s), as a user calls it (guard on)."""
+        return simulate(self.scenario, model="analytic", t=t)
+
+    def guard(self, traj):
+        """The validity guard of :func:`simulate` alone, on its trajectory ``traj``."""
+        return _simulate._guard(self.scenario, self.run, traj, validity.THRESHOLD)
 
     def integrated(self, t):
         """Truth-model states at ``t`` (s), shape (N, 12)."""
@@ -110,14 +138,20 @@ def _truth_row(case, n, fast_repeats, slow_repeats):
     """Timings of both models at ``n`` points, and how far apart they are."""
     t = case.grid(n)
     closed_s, closed = best_of(lambda: case.closed(t), fast_repeats)
+    simulate_s, traj = best_of(lambda: case.simulated(t), fast_repeats)
+    guard_s = best_of(lambda: case.guard(traj), fast_repeats)[0]
     truth_s, integrated = best_of(lambda: case.integrated(t), slow_repeats)
     # The two compute the same outputs (those of the timed calls): report how close they are.
     difference = np.max(np.abs(np.stack(closed, axis=1) - integrated), axis=0)
     return {
         "points": n,
         "closed_form_s": closed_s,
+        "simulate_s": simulate_s,
+        "guard_s": guard_s,
+        "guard_share": guard_s / simulate_s,
         "truth_s": truth_s,
         "speedup": truth_s / closed_s,
+        "speedup_simulate": truth_s / simulate_s,
         "max_abs_difference": dict(zip(STATE_NAMES, (float(d) for d in difference))),
     }
 
@@ -128,6 +162,8 @@ def _floor_row(case, points, repeats):
     t = case.grid(points)
     closed_s = best_of(lambda: case.closed(t), repeats)[0]
     floor_s = best_of(lambda: phasor_floor(frequencies, t), repeats)[0]
+    simulate_s, traj = best_of(lambda: case.simulated(t), repeats)
+    guard_s = best_of(lambda: case.guard(traj), repeats)[0]
     # The closed form may spread large calls over threads; the floor is one
     # thread of numpy.  Also time it on one thread for a like-for-like ratio.
     threads = getattr(analytic, "_THREADS", 1)
@@ -144,6 +180,10 @@ def _floor_row(case, points, repeats):
         "closed_form_s": closed_s,
         "phasor_floor_s": floor_s,
         "ratio": closed_s / floor_s,
+        "simulate_s": simulate_s,
+        "ratio_simulate": simulate_s / floor_s,
+        "guard_s": guard_s,
+        "guard_share": guard_s / simulate_s,
         "closed_form_threads": threads,
         "closed_form_single_thread_s": single_s,
         "ratio_single_thread": single_s / floor_s,
@@ -152,21 +192,22 @@ def _floor_row(case, points, repeats):
 
 
 def _goals(truth_rows, floor_row):
-    """Both goals, each with its target, the measured value and PASS/FAIL."""
+    """The goals, each with its target, the measured value and PASS/FAIL."""
     speed_row = next((row for row in truth_rows if row["points"] == SPEEDUP_GOAL_POINTS), truth_rows[-1])
+
+    def at_least(row, key, target):
+        return {"points": row["points"], "target_min": target, "measured": row[key], "pass": bool(row[key] >= target)}
+
+    def at_most(row, key, target):
+        return {"points": row["points"], "target_max": target, "measured": row[key], "pass": bool(row[key] <= target)}
+
     return {
-        "speedup_vs_truth": {
-            "points": speed_row["points"],
-            "target_min": SPEEDUP_GOAL,
-            "measured": speed_row["speedup"],
-            "pass": bool(speed_row["speedup"] >= SPEEDUP_GOAL),
-        },
-        "ratio_to_phasor_floor": {
-            "points": floor_row["points"],
-            "target_max": FLOOR_GOAL,
-            "measured": floor_row["ratio"],
-            "pass": bool(floor_row["ratio"] <= FLOOR_GOAL),
-        },
+        "speedup_vs_truth": at_least(speed_row, "speedup", SPEEDUP_GOAL),
+        "ratio_to_phasor_floor": at_most(floor_row, "ratio", FLOOR_GOAL),
+        "simulate_speedup_vs_truth": at_least(speed_row, "speedup_simulate", SPEEDUP_GOAL),
+        "simulate_ratio_to_phasor_floor": at_most(floor_row, "ratio_simulate", SIMULATE_FLOOR_GOAL),
+        "guard_share": at_most(speed_row, "guard_share", GUARD_SHARE_GOAL),
+        "guard_share_floor": at_most(floor_row, "guard_share", GUARD_SHARE_GOAL),
     }
 
 
@@ -194,6 +235,7 @@ def run(quick=False):
     # Warm up (imports, caches) outside the timings: the first second is enough.
     warm = np.linspace(0.0, 1.0, 11)
     case.closed(warm)
+    case.simulated(warm)
     case.integrated(warm)
 
     truth_rows = [
@@ -249,17 +291,25 @@ def format_report(results):
         f"/ {s['slow_repeats']} (truth)"
     )
     lines.append("")
-    lines.append(f"{'points':>9} {'closed [ms]':>11} {'truth [ms]':>11} {'speedup':>9}")
+    lines.append(
+        f"{'points':>9} {'kernel [ms]':>11} {'simulate':>11} {'guard [ms]':>11} {'truth [ms]':>11} "
+        f"{'speedup':>9} {'simulate':>9}"
+    )
     for row in results["truth_comparison"]:
         lines.append(
-            f"{row['points']:>9d} {_ms(row['closed_form_s']):>11} {_ms(row['truth_s']):>11} {row['speedup']:>8.1f}x"
+            f"{row['points']:>9d} {_ms(row['closed_form_s']):>11} {_ms(row['simulate_s']):>11} "
+            f"{_ms(row['guard_s']):>11} {_ms(row['truth_s']):>11} {row['speedup']:>8.1f}x "
+            f"{row['speedup_simulate']:>8.1f}x"
         )
     lines.append("")
     f = results["floor_comparison"]
-    lines.append(f"{'points':>9} {'closed [ms]':>11} {'floor [ms]':>11} {'ratio':>9}")
     lines.append(
-        f"{f['points']:>9d} {_ms(f['closed_form_s']):>11} {_ms(f['phasor_floor_s']):>11} "
-        f"{f['ratio']:>8.2f}x"
+        f"{'points':>9} {'kernel [ms]':>11} {'simulate':>11} {'guard [ms]':>11} {'floor [ms]':>11} "
+        f"{'ratio':>9} {'simulate':>9}"
+    )
+    lines.append(
+        f"{f['points']:>9d} {_ms(f['closed_form_s']):>11} {_ms(f['simulate_s']):>11} {_ms(f['guard_s']):>11} "
+        f"{_ms(f['phasor_floor_s']):>11} {f['ratio']:>8.2f}x {f['ratio_simulate']:>8.2f}x"
         + (
             f"  (closed form on {f['closed_form_threads']} threads; on 1 thread "
             f"{f['closed_form_single_thread_s'] * 1e3:.3f} ms, {f['ratio_single_thread']:.2f}x)"
@@ -278,6 +328,22 @@ def format_report(results):
         f"goal: closed form within {g['target_max']:g}x of the phasor floor at {g['points']} points: "
         f"{g['measured']:.2f}x  {'PASS' if g['pass'] else 'FAIL'}"
     )
+    g = results["goals"]["simulate_speedup_vs_truth"]
+    lines.append(
+        f"goal: simulate >= {g['target_min']:g}x faster than solve_ivp at {g['points']} points: "
+        f"{g['measured']:.1f}x  {'PASS' if g['pass'] else 'FAIL'}"
+    )
+    g = results["goals"]["simulate_ratio_to_phasor_floor"]
+    lines.append(
+        f"goal: simulate within {g['target_max']:g}x of the phasor floor at {g['points']} points: "
+        f"{g['measured']:.2f}x  {'PASS' if g['pass'] else 'FAIL'}"
+    )
+    for key in ("guard_share", "guard_share_floor"):
+        g = results["goals"][key]
+        lines.append(
+            f"goal: validity guard <= {g['target_max']:.0%} of simulate at {g['points']} points: "
+            f"{g['measured']:.1%}  {'PASS' if g['pass'] else 'FAIL'}"
+        )
     return "\n".join(lines)
 
 

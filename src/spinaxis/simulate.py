@@ -167,15 +167,22 @@ def simulate(
     grid = _time_grid(scenario, t)
     traj = run.trajectory(run.state0, grid)
     if run.small_angle:
-        # The estimate is smooth: it takes a grid that resolves the motion it
-        # integrates (from the start of the run to the last sample asked
-        # for), not the samples asked for.
-        fine = _validity_grid(scenario, run.schedule, grid[-1], PER_PERIOD, CHUNK)
-        t_guard, states = _guard_samples(run, traj, fine)
-        traj.validity = _validity().of_run(t_guard, states, run.body5, run.schedule, burn=run.burn, threshold=threshold)
+        traj.validity = _guard(scenario, run, traj, threshold)
         _validity().warn(traj.validity, stacklevel=2)
     run.warn_unstable(traj)
     return traj
+
+
+def _guard(scenario: Scenario, run: _Run, traj: Trajectory, threshold: float):
+    """The validity estimate of a small-angle run ``traj`` (:func:`spinaxis.validity.of_run`).
+
+    The estimate is smooth: it takes the grid that resolves the motion it
+    integrates (:func:`validity_grid`, from the start of the run to the last
+    sample of ``traj``), not the samples asked for.
+    """
+    fine = _validity_grid(scenario, run.schedule, traj.t[-1], PER_PERIOD, CHUNK)
+    t, states = _guard_samples(run, traj, fine)
+    return _validity().of_run(t, states, run.body5, run.schedule, burn=run.burn, threshold=threshold)
 
 
 def _guard_samples(run: _Run, traj: Trajectory, fine: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
@@ -209,9 +216,9 @@ def _guard_samples(run: _Run, traj: Trajectory, fine: np.ndarray) -> tuple[np.nd
 
 def _columns(traj: Trajectory, index) -> list[np.ndarray]:
     """The 12 states of ``traj`` at ``index``, in the kernel's order, without stacking the rest."""
-    three = [traj.p, traj.q, traj.r, traj.psi, traj.phi, traj.theta]
+    rotation = [traj.p, traj.q, traj.r, traj.psi, traj.phi, traj.theta]
     return (
-        [c[index] for c in three]
+        [c[index] for c in rotation]
         + [traj.velocity[index, k] for k in range(3)]
         + [traj.position[index, k] for k in range(3)]
     )
