@@ -214,6 +214,11 @@ def _ratio(error, change):
 
     Infinite too where either is NaN: an estimate that cannot be formed is
     not a small one (a NaN fails ``change > 0`` and ``error > 0`` alike)."""
+    if np.ndim(error) == 0 and np.ndim(change) == 0:  # one case: the same rule on floats
+        e, c = float(error), float(change)
+        if math.isnan(e) or math.isnan(c):
+            return np.float64(math.inf)
+        return np.float64(e / c if c > 0 else (math.inf if e > 0 else 0.0))
     with np.errstate(divide="ignore", invalid="ignore"):
         out = np.where(change > 0, error / np.where(change > 0, change, 1.0), np.where(error > 0, np.inf, 0.0))
     return np.where(np.isnan(error) | np.isnan(change), np.inf, out)
