@@ -136,7 +136,10 @@ def simulate(
         emitted too.  For the analytic model ``meta`` records the
         ``intervals`` used and the burn predictor's ``truncation`` estimate.
         For the small-angle models ``validity`` holds the estimate of their
-        own error (:func:`spinaxis.validity.estimate`); a
+        own error (:func:`spinaxis.validity.estimate`) from the start of the
+        run to the last sample of ``t``, formed on :func:`validity_grid`
+        (every k-th sample of ``t`` when they hold it), not on every output
+        point; a
         :class:`~spinaxis.errors.ValidityWarning` names each quantity over
         the threshold.
 
@@ -189,9 +192,12 @@ def _guard_samples(run: _Run, traj: Trajectory, fine: np.ndarray) -> tuple[np.nd
     """The closed form on the validity grid ``fine``: the run's own samples where they hold it.
 
     When the run starts where the schedule does and every ``k``-th of its
-    samples (and its last) are no further apart than the step of ``fine``
-    and at least half that step (a uniform grid at least as fine), those
-    samples are taken; otherwise the kernel runs again on ``fine``.
+    samples (and its last), ``k >= 2``, are no further apart than the step
+    of ``fine`` and at least half that step (a uniform grid at least twice
+    as fine), those samples are taken; otherwise the kernel runs again on
+    ``fine`` (so a run of fewer than twice its samples, such as a scenario's
+    own grid of 2001 steps, has the estimate of
+    :mod:`spinaxis.montecarlo`'s nominal case, on ``fine`` itself).
 
     Returns
     -------
@@ -203,8 +209,8 @@ def _guard_samples(run: _Run, traj: Trajectory, fine: np.ndarray) -> tuple[np.nd
     t = traj.t
     n = fine.size
     step = float(fine[-1] - fine[0]) / (n - 1)
-    if t.size >= n and t[0] <= run.schedule[0][0] and step > 0:
-        stride = (t.size - 1) // (n - 1)
+    stride = (t.size - 1) // (n - 1)
+    if stride >= 2 and t[0] <= run.schedule[0][0] and step > 0:
         index = np.arange(0, t.size, stride)
         if index[-1] != t.size - 1:
             index = np.append(index, t.size - 1)
@@ -337,7 +343,8 @@ def simulate_chunks(
     Trajectory
         Consecutive pieces (no sample repeated).  They carry no validity
         estimate, which integrates over the whole run: take it from
-        :func:`simulate` on a coarser grid that still resolves the spin.
+        :func:`simulate`, which forms it on its own bounded grid
+        (:func:`validity_grid`) whatever the samples asked for.
 
     Raises
     ------
