@@ -26,7 +26,10 @@ A further goal: the guard costs at most 10 % of simulate, at 1e4 and at 1e6
 points.
 
 Times are the best of k runs of :func:`time.perf_counter` (k is smaller for
-the slow truth model), all ratios between timings of the same run.  The script prints a table with PASS/FAIL for the two
+the slow truth model), all ratios between timings of the same run; the
+kernel, simulate, the guard and the floor are called in turns, k rounds
+(:func:`interleaved_best`), so that each ratio between them sees the same
+load on a shared machine.  The script prints a table with PASS/FAIL for the two
 goals and writes the figures as JSON.  It is a script, not a test: timing
 depends on the machine, so nothing fails on a slow run unless ``--strict``.
 
@@ -40,6 +43,7 @@ from __future__ import annotations
 
 import importlib
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -134,12 +138,42 @@ class _Case:
         return np.linspace(0.0, self.duration, n)
 
 
+def interleaved_best(funcs, repeats):
+    """Best wall time of each of ``funcs`` over ``repeats`` rounds that call each once in turn.
+
+    On a shared machine the load changes within a run: taking the calls in
+    turns lets each ratio between them see the same load.
+
+    Parameters
+    ----------
+    funcs : sequence of callable
+        Called without arguments.
+    repeats : int
+        Rounds (at least one).
+
+    Returns
+    -------
+    best : list of float
+        Best wall time of each, s (:func:`time.perf_counter`).
+    results : list
+        The last result of each.
+    """
+    best, results = [float("inf")] * len(funcs), [None] * len(funcs)
+    for _ in range(max(1, int(repeats))):
+        for k, func in enumerate(funcs):
+            start = time.perf_counter()
+            results[k] = func()
+            best[k] = min(best[k], time.perf_counter() - start)
+    return best, results
+
+
 def _truth_row(case, n, fast_repeats, slow_repeats):
     """Timings of both models at ``n`` points, and how far apart they are."""
     t = case.grid(n)
-    closed_s, closed = best_of(lambda: case.closed(t), fast_repeats)
-    simulate_s, traj = best_of(lambda: case.simulated(t), fast_repeats)
-    guard_s = best_of(lambda: case.guard(traj), fast_repeats)[0]
+    traj = case.simulated(t)
+    (closed_s, simulate_s, guard_s), (closed, _, _) = interleaved_best(
+        (lambda: case.closed(t), lambda: case.simulated(t), lambda: case.guard(traj)), fast_repeats
+    )
     truth_s, integrated = best_of(lambda: case.integrated(t), slow_repeats)
     # The two compute the same outputs (those of the timed calls): report how close they are.
     difference = np.max(np.abs(np.stack(closed, axis=1) - integrated), axis=0)
@@ -160,10 +194,16 @@ def _floor_row(case, points, repeats):
     """The closed form against the bare phasors at ``points`` points."""
     frequencies = phasor_frequencies(case.body5, case.state0[2])
     t = case.grid(points)
-    closed_s = best_of(lambda: case.closed(t), repeats)[0]
-    floor_s = best_of(lambda: phasor_floor(frequencies, t), repeats)[0]
-    simulate_s, traj = best_of(lambda: case.simulated(t), repeats)
-    guard_s = best_of(lambda: case.guard(traj), repeats)[0]
+    traj = case.simulated(t)
+    (closed_s, floor_s, simulate_s, guard_s), _ = interleaved_best(
+        (
+            lambda: case.closed(t),
+            lambda: phasor_floor(frequencies, t),
+            lambda: case.simulated(t),
+            lambda: case.guard(traj),
+        ),
+        repeats,
+    )
     # The closed form may spread large calls over threads; the floor is one
     # thread of numpy.  Also time it on one thread for a like-for-like ratio.
     threads = getattr(analytic, "_THREADS", 1)
@@ -249,7 +289,7 @@ def run(quick=False):
         "method": METHOD,
         "fast_repeats": fast_repeats,
         "slow_repeats": slow_repeats,
-        "timer": "time.perf_counter, best of repeats",
+        "timer": "time.perf_counter, best of repeats (kernel, simulate, guard and floor in turns)",
     }
     return {
         "meta": meta,
