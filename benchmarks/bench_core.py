@@ -358,32 +358,22 @@ def format_report(results):
         )
     )
     lines.append("")
-    g = results["goals"]["speedup_vs_truth"]
-    lines.append(
-        f"goal: closed form >= {g['target_min']:g}x faster than solve_ivp at {g['points']} points: "
-        f"{g['measured']:.1f}x  {'PASS' if g['pass'] else 'FAIL'}"
-    )
-    g = results["goals"]["ratio_to_phasor_floor"]
-    lines.append(
-        f"goal: closed form within {g['target_max']:g}x of the phasor floor at {g['points']} points: "
-        f"{g['measured']:.2f}x  {'PASS' if g['pass'] else 'FAIL'}"
-    )
-    g = results["goals"]["simulate_speedup_vs_truth"]
-    lines.append(
-        f"goal: simulate >= {g['target_min']:g}x faster than solve_ivp at {g['points']} points: "
-        f"{g['measured']:.1f}x  {'PASS' if g['pass'] else 'FAIL'}"
-    )
-    g = results["goals"]["simulate_ratio_to_phasor_floor"]
-    lines.append(
-        f"goal: simulate within {g['target_max']:g}x of the phasor floor at {g['points']} points: "
-        f"{g['measured']:.2f}x  {'PASS' if g['pass'] else 'FAIL'}"
-    )
-    for key in ("guard_share", "guard_share_floor"):
+    for key, subject in (
+        ("speedup_vs_truth", "closed form"),
+        ("ratio_to_phasor_floor", "closed form"),
+        ("simulate_speedup_vs_truth", "simulate"),
+        ("simulate_ratio_to_phasor_floor", "simulate"),
+        ("guard_share", "validity guard"),
+        ("guard_share_floor", "validity guard"),
+    ):
         g = results["goals"][key]
-        lines.append(
-            f"goal: validity guard <= {g['target_max']:.0%} of simulate at {g['points']} points: "
-            f"{g['measured']:.1%}  {'PASS' if g['pass'] else 'FAIL'}"
-        )
+        if key.startswith("guard"):
+            claim, value = f"<= {g['target_max']:.0%} of simulate", f"{g['measured']:.1%}"
+        elif "speedup" in key:
+            claim, value = f">= {g['target_min']:g}x faster than solve_ivp", f"{g['measured']:.1f}x"
+        else:
+            claim, value = f"within {g['target_max']:g}x of the phasor floor", f"{g['measured']:.2f}x"
+        lines.append(f"goal: {subject} {claim} at {g['points']} points: {value}  {'PASS' if g['pass'] else 'FAIL'}")
     return "\n".join(lines)
 
 
