@@ -375,8 +375,9 @@ def simulate_chunks(
 
 #: Samples of the validity estimate per period of the fastest motion it
 #: integrates, ``|r| + |Omega|`` (:func:`validity_grid`).  Against the same
-#: estimate on a grid 8x finer it is within 1.5 % on seeded constant-mass and
-#: burning cases (``tests/test_simulate.py``).
+#: estimate on a grid 8x finer it was within 1.4 % on 33 seeded constant-mass
+#: and burning cases whose estimate is below their motion
+#: (``tests/test_simulate.py`` checks 5 % on 12 more).
 PER_PERIOD = 16
 
 #: Samples of that grid per segment of a thrust table, so that ignition,
@@ -397,12 +398,12 @@ def validity_grid(
     the nutation ``Omega`` and their sum and difference
     (docs/theory/seed-model.md, "The small-angle closed forms"), so
     ``per_period`` samples of the period of ``|r| + |Omega|`` resolve them.
-    With a burn, ``r`` is taken at its largest (the axial momentum
-    ``D3 r`` kept while ``D3`` falls to burnout, plus the schedule's largest
-    axial torque over the run) and ``Omega`` at the ignition and burnout
-    inertias, and each segment of the thrust table gets at least
-    :data:`PER_SEGMENT` samples.  The grid is independent of the samples
-    the user asked for.
+    ``r`` is taken at its largest: ``|r0|``, raised by the schedule's
+    largest axial torque over the run and, with a burn, by the axial
+    momentum ``D3 r`` kept while ``D3`` falls to burnout; ``Omega`` at that
+    spin, with the ignition and the burnout inertias.  With a burn each
+    segment of the thrust table gets at least :data:`PER_SEGMENT` samples.
+    The grid is independent of the samples the user asked for.
 
     Parameters
     ----------
