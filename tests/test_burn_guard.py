@@ -132,17 +132,10 @@ def _measured(closed, reference):
     return out
 
 
-def _reported(scenario, closed):
-    """The error the run reports: its small-angle estimate plus its truncation (eq. (eq-burn-reported))."""
-    fractions = adiabatic.truncation_fractions(
-        closed.t,
-        closed.states.T,
-        closed.meta["truncation"],
-        scenario.body.as_tuple(),
-        scenario.schedule().kernel(),
-        burn=scenario.burn(),
-    )
-    return adiabatic.reported_error(closed.validity, fractions)
+def _reported(closed):
+    """The error the run reports, ``closed.validity``: its small-angle estimate plus its truncation
+    (eq. (eq-burn-reported); :func:`test_of_run_reports_the_small_angle_estimate_plus_the_truncation`)."""
+    return {name: float(getattr(closed.validity, name)) for name in validity.QUANTITIES}
 
 
 @pytest.mark.parametrize("name", ["constant-mass", "burn", "axial", "no-rotor"])
@@ -166,7 +159,7 @@ def test_every_accepted_spin_is_within_its_own_estimate_and_refusal_is_monotone(
         accepted.append(True)
         reference = spinaxis.simulate(scenario, model="numeric", rtol=1e-10, atol=1e-12)
         measured = _measured(closed.states, reference.states)
-        reported = _reported(scenario, closed)
+        reported = _reported(closed)
         for quantity in validity.QUANTITIES:
             bound = float(reported[quantity])
             assert measured[quantity] <= bound + REFERENCE, (r0, quantity, measured[quantity], bound)
@@ -259,3 +252,21 @@ def test_the_reported_truncation_counts_the_tilt_carried_scale_of_the_velocity()
     small_angle = validity.Validity(rates=0.0, attitude=0.02, velocity=0.5, threshold=validity.THRESHOLD)
     reported = adiabatic.reported_error(small_angle, fractions)
     np.testing.assert_allclose([reported[q] for q in validity.QUANTITIES], [0.01, 0.03, 0.61], rtol=1e-12)
+
+
+def test_of_run_reports_the_small_angle_estimate_plus_the_truncation() -> None:
+    # The default burn at 0.3 rad/s of spin: a truncation of a few per cent, on the run's own samples.
+    scenario = _with_spin(spinaxis.default_scenario(), 0.3)
+    report: dict = {}
+    body, schedule, burn = scenario.body.as_tuple(), scenario.schedule().kernel(), scenario.burn()
+    t = scenario.time_grid()
+    states = analytic.propagate_schedule(scenario.initial.as_tuple(), body, schedule, t, burn=burn, report=report)
+    assert report["truncation"] > 1e-3
+    small = validity.of_run(t, states, body, schedule, burn=burn)
+    total = validity.of_run(t, states, body, schedule, burn=burn, truncation=report["truncation"])
+    parts = adiabatic.truncation_fractions(t, states, report["truncation"], body, schedule, burn=burn)
+    expected = adiabatic.reported_error(small, parts)
+    for name in validity.QUANTITIES:
+        assert float(getattr(total, name)) == pytest.approx(float(expected[name]), rel=1e-14)
+        assert float(getattr(total, name)) > float(getattr(small, name))
+    assert validity.of_run(t, states, body, schedule, burn=burn, truncation=0.0) == small

@@ -190,8 +190,9 @@ def _fine_estimate(scenario):
 
     t = np.linspace(0.0, scenario.duration, 8 * validity_grid(scenario).size)
     body5, schedule, burn = scenario.body.as_tuple(), scenario.schedule().kernel(), scenario.burn()
-    closed = analytic.propagate_schedule(scenario.initial.as_tuple(), body5, schedule, t, burn=burn)
-    return validity.of_run(t, closed, body5, schedule, burn=burn)
+    report: dict = {}
+    closed = analytic.propagate_schedule(scenario.initial.as_tuple(), body5, schedule, t, burn=burn, report=report)
+    return validity.of_run(t, closed, body5, schedule, burn=burn, truncation=report["truncation"])
 
 
 def test_the_estimate_on_its_bounded_grid_agrees_with_a_fine_grid() -> None:
@@ -228,11 +229,9 @@ def test_the_estimate_on_its_bounded_grid_bounds_the_truth_model_error() -> None
             if name == "velocity":
                 axial = np.max(np.abs(states[:, 8] - reference[:, 8])) / np.ptp(reference[:, 8])
                 measured = max(measured, axial)
+            # With a burn the estimate includes the adiabatic series' truncation: an axisymmetric burn
+            # drops no small-angle term of the rates, and their error is that truncation.
             estimate = float(getattr(closed.validity, name))
-            if name == "rates" and scenario.propulsion is not None:
-                # An axisymmetric burn drops no small-angle term of the rates: their error is the
-                # adiabatic series' truncation, which the predictor reports on its own.
-                estimate = max(estimate, closed.meta["truncation"])
             assert measured <= estimate + 1e-9, (name, measured, estimate)
             if measured > validity.THRESHOLD:
                 assert name in closed.validity.quantities()

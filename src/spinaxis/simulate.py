@@ -185,7 +185,10 @@ def _guard(scenario: Scenario, run: _Run, traj: Trajectory, threshold: float):
     """
     fine = _validity_grid(scenario, run.schedule, traj.t[-1], PER_PERIOD, CHUNK)
     t, states = _guard_samples(run, traj, fine)
-    return _validity().of_run(t, states, run.body5, run.schedule, burn=run.burn, threshold=threshold)
+    truncation = traj.meta.get("truncation")
+    return _validity().of_run(
+        t, states, run.body5, run.schedule, burn=run.burn, truncation=truncation, threshold=threshold
+    )
 
 
 def _guard_samples(run: _Run, traj: Trajectory, fine: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:

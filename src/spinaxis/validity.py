@@ -55,7 +55,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -72,6 +72,7 @@ __all__ = [
     "endpoint_bound",
     "endpoint_rates",
     "of_run",
+    "run_loads",
     "warn",
 ]
 
@@ -492,27 +493,31 @@ def warn(validity: Validity, *, stacklevel: int = 2) -> bool:
     return True
 
 
-def of_run(t, states, body, schedule, *, burn=None, threshold: float = THRESHOLD) -> Validity:
-    """:func:`estimate` for a closed-form run of a scenario's kernel inputs.
+def run_loads(t, states, body, schedule, *, burn=None):
+    """Body force, inertias and mass of a closed-form run at its samples.
 
     Parameters
     ----------
     t : ndarray, shape (N,)
         Sample times, s.
     states : sequence of 12
-        The closed-form trajectory at ``t``.
+        The closed-form trajectory at ``t`` (its shape sets the broadcast).
     body : sequence of 5
         ``D1, D2, D3, lam, mass`` (at ignition with a burn).
     schedule : sequence of (t_start, t_end, load6)
         The loads flown (disturbances and control), kernel form.
     burn : spinaxis.propulsion.Burn, optional
         The motor: its thrust force, mass and inertias at ``t`` are used.
-    threshold : float, optional
-        Flag threshold (fraction of the motion).
 
     Returns
     -------
-    Validity
+    force : list of 3
+        ``f1, f2, f3``, N: numbers for constant loads without a burn, else
+        arrays of shape ``(N, 1, ...)``.
+    inertia : sequence of 3
+        ``D1, D2, D3``, kg m^2, the same.
+    mass : float or ndarray
+        kg, the same.
     """
     from .model import loads_at
 
@@ -528,4 +533,47 @@ def of_run(t, states, body, schedule, *, burn=None, threshold: float = THRESHOLD
         now = burn.at(t)
         force = [f + np.reshape(g, lead) for f, g in zip(force, now.force)]
         inertia, mass = [np.reshape(d, lead) for d in now.inertia], np.reshape(now.mass, lead)
-    return estimate(t, states, inertia, force, mass, lam=body[3], threshold=threshold)
+    return force, inertia, mass
+
+
+def of_run(t, states, body, schedule, *, burn=None, truncation=None, threshold: float = THRESHOLD) -> Validity:
+    """The error a closed-form run of a scenario's kernel inputs reports.
+
+    The small-angle estimate (:func:`estimate`) and, for the burn
+    predictor, its truncation as a fraction of each quantity's motion
+    (:func:`spinaxis.burn.accuracy.fractions`), added per quantity
+    (docs/theory/burn.md, eq. (eq-burn-reported)): the two errors have
+    different causes and may add.
+
+    Parameters
+    ----------
+    t : ndarray, shape (N,)
+        Sample times, s.
+    states : sequence of 12
+        The closed-form trajectory at ``t``.
+    body : sequence of 5
+        ``D1, D2, D3, lam, mass`` (at ignition with a burn).
+    schedule : sequence of (t_start, t_end, load6)
+        The loads flown (disturbances and control), kernel form.
+    burn : spinaxis.propulsion.Burn, optional
+        The motor: its thrust force, mass and inertias at ``t`` are used.
+    truncation : float or ndarray, optional
+        The burn predictor's truncation estimate of the run, per case
+        (``report["truncation"]`` of
+        :func:`spinaxis.analytic.propagate_schedule`); None or 0 for the
+        constant-coefficient closed form and the linear model.
+    threshold : float, optional
+        Flag threshold (fraction of the motion).
+
+    Returns
+    -------
+    Validity
+    """
+    force, inertia, mass = run_loads(t, states, body, schedule, burn=burn)
+    small_angle = estimate(t, states, inertia, force, mass, lam=body[3], threshold=threshold)
+    if truncation is None or not np.any(np.asarray(truncation) != 0.0):
+        return small_angle
+    from .burn.accuracy import fractions, reported_error
+
+    total = reported_error(small_angle, fractions(np.asarray(t, dtype=float), states, truncation, force, mass))
+    return replace(small_angle, **{name: value if np.ndim(value) else float(value) for name, value in total.items()})

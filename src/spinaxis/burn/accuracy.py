@@ -16,9 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model import loads_at
-
-__all__ = ["truncation_fractions", "reported_error"]
+__all__ = ["fractions", "truncation_fractions", "reported_error"]
 
 
 def _motion(values):
@@ -75,16 +73,36 @@ def truncation_fractions(t, states, truncation, body, schedule, *, burn=None):
         (infinite where the truncation or the trajectory is not finite, or
         where a quantity that does not move carries an error).
     """
-    t = np.asarray(t, dtype=float)
+    from ..validity import run_loads
+
+    force, _inertia, mass = run_loads(t, states, body, schedule, burn=burn)
+    return fractions(np.asarray(t, dtype=float), states, truncation, force, mass)
+
+
+def fractions(t, states, truncation, force, mass):
+    """:func:`truncation_fractions` from the run's force and mass at its samples.
+
+    Parameters
+    ----------
+    t : ndarray, shape (N,)
+        Sample times of the run, s.
+    states : sequence of 12
+        The closed-form trajectory at ``t``, each of shape ``(N,) + cases``.
+    truncation : float or ndarray
+        The run's truncation estimate, per case.
+    force : sequence of 3
+        Body force ``f1, f2, f3`` at the samples, N, broadcasting against
+        ``(N,) + cases`` (:func:`spinaxis.validity.run_loads`).
+    mass : float or ndarray
+        Mass at the samples, kg, the same.
+
+    Returns
+    -------
+    dict
+        As :func:`truncation_fractions`.
+    """
     states = [np.asarray(x, dtype=float) for x in states[:9]]
-    lead = (-1,) + (1,) * (states[0].ndim - 1)
-    loads = loads_at(schedule, t)
-    force = [loads[:, 3 + k].reshape(lead) for k in range(3)]
-    mass = np.asarray(body[4], dtype=float)
-    if burn is not None:
-        now = burn.at(t)
-        force = [f + np.reshape(g, lead) for f, g in zip(force, now.force)]
-        mass = np.reshape(now.mass, lead)
+    mass = np.asarray(mass, dtype=float)
     error = np.where(np.isnan(truncation), np.inf, np.asarray(truncation, dtype=float))
     tilt = np.max(np.abs(states[3] + 1j * states[4]), axis=0)  # G = max |Gamma|
     transverse = np.hypot(force[0], force[1]) / mass

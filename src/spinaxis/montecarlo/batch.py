@@ -182,7 +182,9 @@ def burn_trajectories(cases: CaseInputs, t: np.ndarray, n: int) -> tuple[list[np
         :func:`spinaxis.burn.propagate_schedule` gives it for each case alone
         (module notes).
     truncation : ndarray, shape (n,)
-        The predictor's truncation estimate of each case (its worst interval).
+        The predictor's truncation estimate of each case, a fraction of its
+        motion (:func:`spinaxis.burn.series.run_truncation`, as
+        :func:`spinaxis.burn.propagate_schedule` reports it).
     """
     from .. import burn as adiabatic
 
@@ -192,7 +194,7 @@ def burn_trajectories(cases: CaseInputs, t: np.ndarray, n: int) -> tuple[list[np
     state = [_cases(x, n) for x in cases.state0]
     body = tuple(_cases(x, n) for x in cases.body)
     out = [np.empty((t.size, n)) for _ in range(12)]
-    truncation = np.zeros(n)
+    error, reach = np.zeros(n), np.zeros(n)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         for a, b, load in _intervals(cases, n):
             last = b >= end - tol
@@ -208,7 +210,8 @@ def burn_trajectories(cases: CaseInputs, t: np.ndarray, n: int) -> tuple[list[np
                     nodes=nodes,
                     order=0 if coast else adiabatic.ORDER,
                 )
-                truncation[index] = np.fmax(truncation[index], coef.error)
+                error[index] = np.fmax(error[index], coef.error)
+                reach[index] = np.fmax(reach[index], coef.reach)
                 start = [s[index] for s in state]
                 for j, k in enumerate(index):
                     one = _case_coefficients(coef, j, index.size)
@@ -216,7 +219,7 @@ def burn_trajectories(cases: CaseInputs, t: np.ndarray, n: int) -> tuple[list[np
                 new = adiabatic.propagate_interval(coef, start)
                 for i in range(12):
                     state[i][index] = new[i]
-    return out, truncation
+    return out, adiabatic.series.run_truncation(error, reach)
 
 
 def _sample(adiabatic, coef, start, t, a, b, last, out, k) -> None:
@@ -254,6 +257,8 @@ def burn_fractions(plan: Plan, deltas: dict[str, np.ndarray]) -> np.ndarray:
         overflows.
     """
     from ..analytic import SERIES_LIMIT
+    from ..burn.accuracy import fractions as truncation_fractions
+    from ..burn.accuracy import reported_error
     from ..model import loads_at
     from .screen import validity_times
 
@@ -272,7 +277,10 @@ def burn_fractions(plan: Plan, deltas: dict[str, np.ndarray]) -> np.ndarray:
         estimate = validity_estimate(
             t, states, inertia, force, mass, lam=_cases(cases.body[3], n), threshold=plan.validity_threshold
         )
-    fractions = np.stack([np.broadcast_to(np.asarray(getattr(estimate, q), dtype=float), (n,)) for q in QUANTITIES], 1)
+        # The error each case reports: its small-angle estimate plus its truncation, as
+        # spinaxis.validity.of_run forms it for one case.
+        reported = reported_error(estimate, truncation_fractions(t, states, truncation, force, mass))
+    fractions = np.stack([np.broadcast_to(np.asarray(reported[q], dtype=float), (n,)) for q in QUANTITIES], 1)
     finite = np.all(np.isfinite(np.stack(states)), axis=(0, 1))
     bad = ~(truncation < SERIES_LIMIT) | ~finite
     fractions[bad] = np.inf

@@ -151,12 +151,21 @@ def case_validity(plan: Plan, cases: CaseInputs) -> Validity:
     try:
         # The study reports unstable spins itself, once.
         with np.errstate(over="ignore", invalid="ignore"):
+            report: dict = {}
             states = analytic.propagate_schedule(
-                cases.state0, cases.body, cases.schedule, t, burn=cases.burn, warn=False
+                cases.state0, cases.body, cases.schedule, t, burn=cases.burn, warn=False, report=report
             )
     except ModelError:  # the inputs were checked: the closed form overflowed
         return Validity(math.inf, math.inf, math.inf, threshold=plan.validity_threshold)
-    return of_run(t, states, cases.body, cases.schedule, burn=cases.burn, threshold=plan.validity_threshold)
+    return of_run(
+        t,
+        states,
+        cases.body,
+        cases.schedule,
+        burn=cases.burn,
+        truncation=report.get("truncation"),
+        threshold=plan.validity_threshold,
+    )
 
 
 def _scalar(value: Any) -> float:
