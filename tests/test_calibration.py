@@ -1,0 +1,109 @@
+"""The validity estimate bounds the measured error on a seeded subset of its calibration set.
+
+The cases are the first few of every stratum of ``benchmarks/_calibration.py``,
+the generator of ``benchmarks/bench_calibration.py`` (docs/guide/limits.md,
+"Calibration of the estimate"): each runs through ``spinaxis.simulate`` as a
+user calls it, against the truth model at rtol 1e-10, an independent
+reference.  The full set is the script's; here every accepted case must be
+bounded by its reported estimate, quantity by quantity, with no slack but
+round-off (:data:`ROUNDING`) and the calibration's floor (an error below 0.1 %
+of its motion is not counted); a flagged case, outside the domain, within
+:data:`FLAGGED` times its estimate.  The exception the calibration states is kept
+as its own test: the rates' estimate of a symmetric body is zero (no rate
+term is dropped), so on a burn the rates' error is the burn predictor's own,
+which no factor can cover; it must stay below :data:`BURN_RATES`.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+
+import pytest
+from benchrun import BENCHMARKS
+
+from spinaxis import validity
+
+
+def _load_generator():
+    spec = importlib.util.spec_from_file_location("_calibration", BENCHMARKS / "_calibration.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+calibration = _load_generator()
+
+#: Cases per stratum of the subset (7 strata).
+PER_STRATUM = 6
+
+#: Round-off allowed over the estimate: a relative 1e-9 and an absolute
+#: 1e-12 of the motion.
+ROUNDING = (1e-9, 1e-12)
+
+#: A flagged case may reach this multiple of its estimate: the calibration's
+#: largest ratio above the floor was 2.45 (docs/guide/limits.md,
+#: "Calibration of the estimate"), out of the domain, where the first order
+#: underestimates and the flag already tells the user.
+FLAGGED = 2.5
+
+#: Largest rates error, as a fraction of their motion, of an unflagged burn
+#: of a symmetric body, where the rates' estimate is zero.
+BURN_RATES = 1e-3
+
+
+@pytest.fixture(scope="module")
+def rows():
+    return [calibration.measure(stratum, index) for stratum, index in calibration.cases(PER_STRATUM)]
+
+
+def _zero_estimate_under_error(row, name):
+    return row["estimate"][name] == 0 and row["measured"][name] > 0
+
+
+def test_every_accepted_case_is_bounded_by_its_estimate(rows) -> None:
+    """Unflagged: measured <= the estimate, or <= the calibration's floor (0.1 % of the motion).
+    Flagged: measured <= FLAGGED times the estimate."""
+    accepted = [row for row in rows if row["status"] == "accepted"]
+    assert len(accepted) >= 0.8 * len(rows)  # refusals are the exception (mostly low spin with a burn)
+    assert {row["stratum"] for row in accepted} == set(calibration.STRATA)
+    checked = flagged = 0
+    for row in accepted:
+        for name in validity.QUANTITIES:
+            if _zero_estimate_under_error(row, name):
+                continue  # the stated exception: test_burn_rates_error_is_the_predictors_own
+            estimate, measured = row["estimate"][name], row["measured"][name]
+            bound = FLAGGED * estimate if row["flagged"] else max(estimate, calibration.FLOOR)
+            assert measured <= bound * (1 + ROUNDING[0]) + ROUNDING[1], (row["stratum"], row["index"], name, bound)
+            checked += 1
+        flagged += row["flagged"]
+    assert checked >= 2.5 * len(accepted)
+    assert 0 < flagged < len(accepted)  # both kinds are in the subset
+
+
+def test_burn_rates_error_is_the_predictors_own(rows) -> None:
+    zero = [row for row in rows if row["status"] == "accepted" and _zero_estimate_under_error(row, "rates")]
+    assert zero  # the burns of symmetric bodies are in the subset
+    for row in zero:
+        assert row["kind"] != "constant-mass", (row["stratum"], row["index"])
+        if not row["flagged"]:
+            assert row["measured"]["rates"] < BURN_RATES, (row["stratum"], row["index"], row["measured"])
+
+
+def test_refusals_are_the_adiabatic_series_of_a_burn_or_a_spin_up(rows) -> None:
+    refused = [row for row in rows if row["status"] == "refused"]
+    assert refused  # the subset reaches where the burning closed form is refused
+    for row in refused:
+        burning = row["kind"] != "constant-mass" or row["stratum"] == "axial torque"
+        assert burning and "initial.rates[2]" in row["reason"], row
+    assert all(row["status"] != "truth failed" for row in rows)
+
+
+def test_the_cases_are_seeded_and_in_the_documented_domain() -> None:
+    first, _ = calibration.case("large tilt", 3)
+    again, _ = calibration.case("large tilt", 3)
+    assert first.initial == again.initial and first.body == again.body
+    tilts = [math.hypot(*calibration.case("large tilt", k)[0].initial.angles[:2]) for k in range(20)]
+    assert 0.2 <= min(tilts) and max(tilts) <= validity.TILT_LIMIT
+    kinds = {calibration.case("burn", k)[1] for k in range(20)}
+    assert kinds == {"default", "short", "long", "inertia"}
