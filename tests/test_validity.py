@@ -129,7 +129,8 @@ def test_the_default_burn_is_valid_and_carries_its_estimate() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error", ValidityWarning)
         traj = spinaxis.simulate(spinaxis.default_scenario(), model="analytic")
-    assert 1e-5 < traj.validity.attitude < 1e-3
+    # The bare first-order estimate (the factor is the calibration's): 3.5e-4 of the motion.
+    assert 5e-6 < traj.validity.attitude / validity.SAFETY < 5e-4
     assert not traj.validity.quantities()
     assert spinaxis.simulate(spinaxis.default_scenario(), model="numeric").validity is None
 

@@ -28,24 +28,33 @@ largest change from the initial value over the run), the measure the
 accuracy goals use.  It is infinite where the error cannot be formed (a NaN
 in the trajectory), and flagged.
 
-**Calibration.**  On 297 random constant-mass cases in two seeded draws
-(inertia asymmetry up to 5 %, ``D3/D1`` 0.3 to 1.8, spin 0.3 to 10 rad/s,
-transverse rates up to half the spin, tilts up to 0.2 rad, torques up to 30
-N m, 20 to 80 s, 1501 samples), measured against the truth model at rtol
-1e-10, the ratio of the measured error to the bare first-order estimate
-was: rates median 0.96, largest 1.86; attitude median 0.95, largest 2.03;
-velocity median 0.89, largest 1.24.  The estimate reported is the bare one
-times :data:`SAFETY` (2.1), so it lies above the measured error in every
-calibration case, by a median factor of about 2.2
-(``tests/test_validity.py`` checks this on 30 further seeded cases).
-Every case whose measured error exceeded 1 % of its motion was flagged.
-On burns (the default, a short high-thrust burn, a long burn with the
-spin rising 10 %) the bare attitude and velocity estimates equal the
-measured errors within 5 %: the small-angle terms are the whole error
-there.
-The estimate is first order in the dropped terms: far outside the domain
-(no spin at all, a tilt near a radian) it still flags, but it underestimates
-how wrong the closed form is.
+**Calibration.**  ``benchmarks/bench_calibration.py`` runs 1400 seeded
+cases in seven strata of 200 (docs/guide/limits.md, "Calibration of the
+estimate"): constant mass; burns (the default, a short high-thrust one, a
+long one, other inertia ratios); low spin, 1e-3 to 0.3 rad/s; initial tilts
+from 0.2 rad to :data:`TILT_LIMIT`; near resonance (``D3/D1`` within 5 % of
+1, or ``|r - Omega|`` within 0.1 % to 10 % of the spin); transverse torques
+of 30 to 1000 N m; an axial torque.  Each runs through
+:func:`spinaxis.simulate` against the truth model at rtol 1e-10, and the
+measured error of each quantity, the same fraction of the motion, is set
+against this estimate.  The bare estimate equals the measured error in most
+cases (median ratio 1.0).  :data:`SAFETY` (3.0) is the smallest multiple of
+0.05 for which the one-sided 99 % Clopper-Pearson lower bound of the
+coverage (the fraction of the accepted cases whose every measured error is
+at most its estimate, or at most 0.1 % of its motion) reaches 99 %: 1305 of
+the 1310 accepted cases, lower bound 99.0 %; the largest measured error
+above that floor was 2.45 times the reported estimate.  Every case whose
+measured error passed 1 % of its motion was flagged.
+No factor covers three things.  The rates of a burning symmetric body: no
+rate term is dropped, so their estimate is zero and their error is the burn
+predictor's own (16 accepted cases above 0.1 % of the motion, most at low
+spin, each flagged by its attitude or velocity).  Far outside the domain
+(a spin of 1e-3 rad/s, a transverse torque of 30 to 1000 N m) the first
+order underestimates, by up to 2.45 times the reported estimate, though it
+still flags.  Below 0.1 %
+of the motion, under an axial torque or near resonance, the error is no
+longer the dropped terms (it reached 132 times the estimate at 2.3e-4 of
+the motion).
 
 A state already outside the domain is refused (:func:`check_initial`): a
 tilt ``|Gamma| > TILT_LIMIT`` at the start.
@@ -81,9 +90,11 @@ QUANTITIES = ("rates", "attitude", "velocity")
 #: Default flag threshold: the estimate as a fraction of the motion.
 THRESHOLD = 0.01
 
-#: Factor on the first-order estimate, from its calibration: the measured
-#: error reached at most 2.03 times the bare estimate over 297 random cases.
-SAFETY = 2.1
+#: Factor on the first-order estimate, from its calibration
+#: (``benchmarks/bench_calibration.py``, 1400 stratified cases): the smallest
+#: multiple of 0.05 for which the one-sided 99 % lower confidence bound of
+#: the coverage is at least 99 %.
+SAFETY = 3.0
 
 #: Largest initial tilt ``|psi + i phi|`` the closed forms accept, rad.  At
 #: 0.5 rad the dropped ``1 - cos`` of the kinematics is already 12 %.
