@@ -46,7 +46,7 @@ TRUTH = {"rtol": 1e-10, "kinematics": "quaternion"}
 #: An error at most this fraction of its motion counts as covered whatever
 #: the estimate: a tenth of the default flag threshold.  Below it the
 #: dropped small-angle terms are no longer the whole error (the adiabatic
-#: series of a spin-up, the truth model's own tolerance), and no flag acts.
+#: series of a spin change, the truth model's own tolerance), and no flag acts.
 FLOOR = 0.1 * validity.THRESHOLD
 
 #: Samples per period of the faster of the spin and the nutation, and the

@@ -13,10 +13,13 @@ stratum and overall:
 * cases, refused (the closed form raised a ModelError or a ScenarioError),
   accepted and flagged;
 * **coverage**: the fraction of the accepted cases whose measured error is
-  at most the reported estimate for every quantity (rates, attitude,
-  velocity), and its one-sided 99 % Clopper-Pearson lower confidence bound;
+  at most the reported estimate, or at most ``_calibration.FLOOR`` (0.1 %)
+  of its motion, for every quantity (rates, attitude, velocity), and its
+  one-sided 99 % Clopper-Pearson lower confidence bound; also the strict
+  coverage (no floor);
 * the median and the largest ratio of the measured error to the estimate
   (the largest over the three quantities, per case);
+* missed flags: cases measured above the threshold and not flagged;
 * the factor on the bare estimate for which the 99 % lower bound of the
   overall coverage reaches 99 % (:func:`factor_for`), found from the same
   runs: the bare estimate is the reported one over the ``SAFETY`` the run
@@ -26,7 +29,8 @@ A case whose estimate of a quantity is zero while its measured error is not
 (a symmetric body drops no rate term, so on a burn the rates' estimate is
 zero and their error is the burn predictor's own) cannot be covered by any
 factor; those are counted apart (``unscalable``) and the factor is chosen
-on the quantities a factor acts on, as stated in the report.
+on the quantities a factor acts on, as stated in the report.  The results
+are in docs/guide/limits.md, "Calibration of the estimate".
 
 Usage::
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
+import sys
 
 import pytest
 from benchrun import BENCHMARKS
@@ -25,14 +26,19 @@ from benchrun import BENCHMARKS
 from spinaxis import validity
 
 
-def _load_generator():
-    spec = importlib.util.spec_from_file_location("_calibration", BENCHMARKS / "_calibration.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+def _load(name):
+    """The module ``benchmarks/<name>.py``, with its folder on the path as when it runs as a script."""
+    sys.path.insert(0, str(BENCHMARKS))
+    try:
+        spec = importlib.util.spec_from_file_location(name, BENCHMARKS / f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(BENCHMARKS))
     return module
 
 
-calibration = _load_generator()
+calibration = _load("_calibration")
 
 #: Cases per stratum of the subset (7 strata).
 PER_STRATUM = 6
@@ -107,3 +113,33 @@ def test_the_cases_are_seeded_and_in_the_documented_domain() -> None:
     assert 0.2 <= min(tilts) and max(tilts) <= validity.TILT_LIMIT
     kinds = {calibration.case("burn", k)[1] for k in range(20)}
     assert kinds == {"default", "short", "long", "inertia"}
+
+
+@pytest.fixture(scope="module")
+def bench():
+    return _load("bench_calibration")
+
+
+def test_lower_bound_is_clopper_pearson(bench) -> None:
+    # All n covered: the bound solves p**n = 0.01 (Clopper & Pearson 1934).
+    assert bench.lower_bound(500, 500) == pytest.approx(0.01 ** (1 / 500), rel=1e-12)
+    assert bench.lower_bound(0, 10) == 0.0
+    # 990 of 1000: the exact binomial tail at the bound is 1 %.
+    from scipy.stats import binom
+
+    p = bench.lower_bound(990, 1000)
+    assert binom.sf(989, 1000, p) == pytest.approx(0.01, rel=1e-6)
+
+
+def test_factor_for_leaves_only_the_misses_the_bound_allows(bench) -> None:
+    def row(ratio):
+        estimate = {name: 0.01 for name in validity.QUANTITIES}
+        measured = {**estimate, "attitude": 0.01 * ratio}
+        return {"status": "accepted", "estimate": estimate, "measured": measured}
+
+    # 1310 cases, bare ratios 1 except five: the bound allows five misses at 1310.
+    rows = [row(1.0)] * 1305 + [row(x) for x in (2.1, 2.2, 3.0, 4.0, 7.0)]
+    assert bench.factor_for(rows, safety=1.0) == pytest.approx(1.0)
+    rows = [row(1.0)] * 1304 + [row(x) for x in (1.93, 2.1, 2.2, 3.0, 4.0, 7.0)]
+    assert bench.factor_for(rows, safety=1.0) == pytest.approx(1.95)
+    assert bench.factor_for(rows[:100], safety=1.0) is None  # 100 cases cannot show 99 % at 99 %

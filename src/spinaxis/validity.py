@@ -49,7 +49,7 @@ No factor covers three things.  The rates of a burning symmetric body: no
 rate term is dropped, so their estimate is zero and their error is the burn
 predictor's own (16 accepted cases above 0.1 % of the motion, most at low
 spin, each flagged by its attitude or velocity).  Far outside the domain
-(a spin of 1e-3 rad/s, a transverse torque of 30 to 1000 N m) the first
+(a spin of 0.0055 rad/s, a transverse torque of 30 to 1000 N m) the first
 order underestimates, by up to 2.45 times the reported estimate, though it
 still flags.  Below 0.1 %
 of the motion, under an axial torque or near resonance, the error is no
