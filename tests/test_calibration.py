@@ -8,10 +8,10 @@ reference.  The full set is the script's; here every accepted case must be
 bounded by its reported estimate, quantity by quantity, with no slack but
 round-off (:data:`ROUNDING`) and the calibration's floor (an error below 0.1 %
 of its motion is not counted); a flagged case, outside the domain, within
-:data:`FLAGGED` times its estimate.  The exception the calibration states is kept
-as its own test: the rates' estimate of a symmetric body is zero (no rate
-term is dropped), so on a burn the rates' error is the burn predictor's own,
-which no factor can cover; it must stay below :data:`BURN_RATES`.
+:data:`FLAGGED` times its estimate.  On a burn the reported estimate
+includes the series' truncation (docs/theory/burn.md, eq.
+(eq-burn-reported)): the rates of a symmetric body, which drop no
+small-angle term, are bounded by it too (their own test).
 """
 
 from __future__ import annotations
@@ -53,18 +53,10 @@ ROUNDING = (1e-9, 1e-12)
 #: underestimates and the flag already tells the user.
 FLAGGED = 2.5
 
-#: Largest rates error, as a fraction of their motion, of an unflagged burn
-#: of a symmetric body, where the rates' estimate is zero.
-BURN_RATES = 1e-3
-
 
 @pytest.fixture(scope="module")
 def rows():
     return [calibration.measure(stratum, index) for stratum, index in calibration.cases(PER_STRATUM)]
-
-
-def _zero_estimate_under_error(row, name):
-    return row["estimate"][name] == 0 and row["measured"][name] > 0
 
 
 def test_every_accepted_case_is_bounded_by_its_estimate(rows) -> None:
@@ -76,8 +68,6 @@ def test_every_accepted_case_is_bounded_by_its_estimate(rows) -> None:
     checked = flagged = 0
     for row in accepted:
         for name in validity.QUANTITIES:
-            if _zero_estimate_under_error(row, name):
-                continue  # the stated exception: test_burn_rates_error_is_the_predictors_own
             estimate, measured = row["estimate"][name], row["measured"][name]
             bound = FLAGGED * estimate if row["flagged"] else max(estimate, calibration.FLOOR)
             assert measured <= bound * (1 + ROUNDING[0]) + ROUNDING[1], (row["stratum"], row["index"], name, bound)
@@ -87,13 +77,13 @@ def test_every_accepted_case_is_bounded_by_its_estimate(rows) -> None:
     assert 0 < flagged < len(accepted)  # both kinds are in the subset
 
 
-def test_burn_rates_error_is_the_predictors_own(rows) -> None:
-    zero = [row for row in rows if row["status"] == "accepted" and _zero_estimate_under_error(row, "rates")]
-    assert zero  # the burns of symmetric bodies are in the subset
-    for row in zero:
-        assert row["kind"] != "constant-mass", (row["stratum"], row["index"])
-        if not row["flagged"]:
-            assert row["measured"]["rates"] < BURN_RATES, (row["stratum"], row["index"], row["measured"])
+def test_the_rates_of_a_burn_carry_the_series_truncation(rows) -> None:
+    """A burning symmetric body drops no small-angle term of its rates: their estimate is the
+    series' truncation, not zero, and bounds their measured error (the test above)."""
+    burns = [row for row in rows if row["status"] == "accepted" and row["kind"] != "constant-mass"]
+    assert burns  # the subset holds burns
+    moving = [row for row in burns if row["measured"]["rates"] > 0]
+    assert moving and all(row["estimate"]["rates"] > 0 for row in moving)
 
 
 def test_refusals_are_the_adiabatic_series_of_a_burn_or_a_spin_up(rows) -> None:
