@@ -61,8 +61,10 @@ Modules
 Where it holds
 --------------
 The series needs ``|mu|`` large against the coefficients' rates: ``Omega``,
-``r`` and ``r + Omega`` away from zero (and ``r - Omega`` for a
-non-symmetric body), a stable spin (``Omega^2 > 0``), and coefficients that
+``r`` and ``r + Omega`` away from zero (``r - Omega`` instead for a
+symmetric prolate body, whose rates the conjugate mode carries, and both
+for a non-symmetric body; ``docs/theory/burn.md``, "The sign of Omega"), a
+stable spin (``Omega^2 > 0``), and coefficients that
 change slowly on the nutation time scale.  Each interval's
 ``error`` (:class:`~spinaxis.burn.forced.Coefficients`) is the size of the
 last kept term of every series relative to the first (the first term left
