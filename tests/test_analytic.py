@@ -184,7 +184,7 @@ def test_truth_error_is_second_order_in_the_small_angles():
     for key in e1:
         ratio = e1[key] / e2[key]
         assert 3.6 < ratio < 4.4, (key, ratio)
-    # and the absolute level at the reference case (docs/theory/seed-model.md: 9e-5 rad of 0.03)
+    # and the level at the reference case (docs/theory/seed-model.md: 1.3e-5 rad of 0.024, 6e-4 of the motion)
     assert e1["angles"] < 1e-2
 
 
