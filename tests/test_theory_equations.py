@@ -56,7 +56,10 @@ def _propellant(burn):
 
 
 def _integral_of_sigma(burn, a, b):
-    """int_a^b sigma_1 dt = m_p int (le^2 - k^2) / D1 dc over the propellant consumed (eq-burn-free-decay)."""
+    """int_a^b sigma_1 dt = m_p int (le^2 - k^2) / D1 dc over the propellant consumed.
+
+    docs/theory/burn.md, eq. (eq-burn-free-decay), its second form.
+    """
     m_p = _propellant(burn)
     d10, d1bo = burn.inertia0[0], burn.inertia_bo[0]
     k2 = (d10 - d1bo) / m_p
@@ -70,7 +73,9 @@ def _integral_of_sigma(burn, a, b):
 
 
 def test_jet_damping_radius_of_gyration():
-    """eq-burn-jet-damping: D1' = -mdot k^2 with k^2 = (D1,0 - D1,bo) / m_p, and sigma_1 D1 = mdot (le^2 - k^2).
+    """D1' = -mdot k^2 with k^2 = (D1,0 - D1,bo) / m_p, and sigma_1 D1 = mdot (le^2 - k^2).
+
+    docs/theory/burn.md, eq. (eq-burn-jet-damping).
 
     m_p comes from the thrust table; the right-hand sides from the burn state the truth model integrates.
     Tolerance 1e-12 relative (the same arithmetic written two ways).  The page's figures: k^2 = 0.61 m^2,
@@ -90,7 +95,9 @@ def test_jet_damping_radius_of_gyration():
 
 
 def test_free_decay_of_the_transverse_rate():
-    """eq-burn-free-decay: |p + iq| falls by exp(-int sigma_1), with no factor sqrt(Omega0/Omega).
+    """|p + iq| falls by exp(-int sigma_1), with no factor sqrt(Omega0/Omega).
+
+    docs/theory/burn.md, eq. (eq-burn-free-decay).
 
     int sigma_1 from the propellant integral of the page; the truth model (rtol 1e-10) and the closed form
     at 30 s, 57 s and burnout.  Tolerance 1e-9 relative (the truth's integration; the closed form holds it
@@ -117,7 +124,9 @@ def test_free_decay_of_the_transverse_rate():
 
 
 def test_nutation_rate_real_part():
-    """eq-burn-nutation-rate: Re Phi = int Re Lambda = ln(Omega / Omega(a)) - int sigma for a symmetric body.
+    """Re Phi = int Re Lambda = ln(Omega / Omega(a)) - int sigma for a symmetric body.
+
+    docs/theory/burn.md, eq. (eq-burn-nutation-rate).
 
     The code's nutation phase on the full-thrust interval of the default burn, against the spin of the truth
     model and the propellant integral of sigma.  Tolerance 1e-10 (the interval's Chebyshev interpolant;
@@ -140,7 +149,9 @@ def test_nutation_rate_real_part():
 
 
 def test_precession_mode_turns_against_the_spin():
-    """eq-burn-attitude, its d term: with no transverse rate Gamma = Gamma(a) e^{-i vartheta}, not e^{+i vartheta}.
+    """With no transverse rate Gamma = Gamma(a) e^{-i vartheta}, not e^{+i vartheta}.
+
+    docs/theory/burn.md, eq. (eq-burn-attitude), its d term.
 
     The torque-free default burn from a tilt of 1 mrad and p = q = 0, truth model (rtol 1e-10) every 10 s.
     Tolerance: 1e-6 of the tilt for the truth (its third-order terms in the 1e-3 rad angles), 1e-9 for the
@@ -162,7 +173,10 @@ def test_precession_mode_turns_against_the_spin():
 
 @pytest.mark.parametrize("d3", [16.0, 6.0])  # oblate and prolate
 def test_sign_of_omega_between_the_two_pages(d3):
-    """burn.md "The sign of Omega" and seed-model.md eq-nutation-frequency: both pages' rates turn the same way.
+    """The positive Omega of the burn page and the seed's s1 s2: both pages' rates turn the same way.
+
+    docs/theory/burn.md, "The adiabatic closed form" (its paragraph on the sign of Omega), and
+    docs/theory/seed-model.md, eq. (eq-nutation-frequency).
 
     Torque-free symmetric body at constant spin 2 rad/s: the truth's p + iq turns exactly at the seed's
     s1 s2; the burn page's Omega is positive, and its rho_+ (oblate) or rho_- (prolate) carries the rates,
@@ -190,7 +204,9 @@ def test_sign_of_omega_between_the_two_pages(d3):
 
 
 def test_burn_accuracy_figures():
-    """burn.md "Accuracy on the default scenario": closed form against the truth model (rtol 1e-10).
+    """The accuracy figures of the burning closed form against the truth model (rtol 1e-10).
+
+    docs/theory/burn.md, "The adiabatic closed form" (its accuracy on the default scenario).
 
     Each group's worst error as a fraction of its motion is within 20 % of the page's figure (rates 3.5e-8,
     attitude 5.2e-4, velocity 9.1e-6; 2001 samples over 60 s).
@@ -207,7 +223,9 @@ def test_burn_accuracy_figures():
 
 
 def test_mpc_qp_is_the_cost_with_the_known_torque_and_is_rebuilt_along_the_burn():
-    """eq-mpc-cost and eq-mpc-qp on the default burn: J(U) - J(0) = 2 (U^T H U / 2 + g^T U), with M_k.
+    """The MPC's QP is its cost with the known torque: J(U) - J(0) = 2 (U^T H U / 2 + g^T U).
+
+    docs/theory/mpc.md, eq. (eq-mpc-cost) and eq. (eq-mpc-qp), on the default burn.
 
     The cost is evaluated directly from the horizon's predicted nodes; H and g are the controller's.
     Tolerance 1e-9 of the cost change.  The Hessian at 10 s and at 50 s differs by more than 1 %.
@@ -258,7 +276,9 @@ def test_mpc_qp_is_the_cost_with_the_known_torque_and_is_rebuilt_along_the_burn(
 
 
 def test_linear_model_holds_f3_in_its_state_matrix():
-    """linear.md, "The force is a coefficient as well as an input": state_space built with another f3 is wrong.
+    """state_space built with another f3 is wrong: the force is a coefficient of A as well as an input.
+
+    docs/theory/linear.md, eq. (eq-linear-model) and the paragraph after it.
 
     The constant-mass example, 60 s, driven with its own input vector; truth model at rtol 1e-10.  With the
     right A the transverse velocity follows the truth to 1e-5 m/s (page: 3.6e-6); with f3 = 0 in A it misses
@@ -288,7 +308,9 @@ def test_linear_model_holds_f3_in_its_state_matrix():
 
 
 def test_seed_reference_case_figures():
-    """seed-model.md "Accuracy to expect against the truth model": the figures of the reference case.
+    """The figures of the seed's reference case.
+
+    docs/theory/seed-model.md, "Accuracy to expect against the truth model".
 
     Truth DOP853 at rtol 1e-11, atol 1e-13, 2001 samples over 60 s.  Each figure within 20 % (the rates
     below 1e-12 rad/s); the cosine loss of eq-cosine-loss cuts the axial velocity error below 1e-7 m/s.
@@ -310,7 +332,9 @@ def test_seed_reference_case_figures():
 
 
 def test_cosine_loss_is_quadrature_of_the_closed_form_cone_angle():
-    """eq-cosine-loss: J1 = int |Gamma|^2, J2 = int J1, against scipy's adaptive quadrature of the closed form.
+    """J1 = int |Gamma|^2, J2 = int J1, against scipy's adaptive quadrature of the closed form.
+
+    docs/theory/seed-model.md, eq. (eq-cosine-loss).
 
     Tolerance 1e-10 relative: spinaxis's Gauss-Legendre panels are at round-off.
     """
@@ -331,7 +355,9 @@ def test_cosine_loss_is_quadrature_of_the_closed_form_cone_angle():
 
 
 def test_euler_sequence_and_the_names():
-    """index.md "Names and conventions": R = R3(theta) R1(psi) R2(phi), coning and nutation.
+    """R = R3(theta) R1(psi) R2(phi), coning and nutation as the theory index names them.
+
+    docs/theory/index.md, "Names and conventions".
 
     The rotation against scipy's intrinsic z-x-y sequence; the body z axis in inertial axes to first order
     against -i e^{i theta} Gamma; coning and nutation against their definitions.  Tolerance 1e-14, and

@@ -63,7 +63,7 @@ Where it holds
 The series needs ``|mu|`` large against the coefficients' rates: ``Omega``,
 ``r`` and ``r + Omega`` away from zero (``r - Omega`` instead for a
 symmetric prolate body, whose rates the conjugate mode carries, and both
-for a non-symmetric body; ``docs/theory/burn.md``, "The sign of Omega"), a
+for a non-symmetric body; ``docs/theory/burn.md``, "The adiabatic closed form"), a
 stable spin (``Omega^2 > 0``), and coefficients that
 change slowly on the nutation time scale.  Each interval's
 ``error`` (:class:`~spinaxis.burn.forced.Coefficients`) is the size of the
