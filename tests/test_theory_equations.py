@@ -13,7 +13,7 @@ from __future__ import annotations
 import control
 import numpy as np
 import pytest
-from scipy.integrate import quad
+from scipy.integrate import quad, simpson
 from scipy.spatial.transform import Rotation
 
 import spinaxis
@@ -123,21 +123,25 @@ def test_free_decay_of_the_transverse_rate():
     assert round(wrong, 3) == 0.748 and (decay - wrong) / decay > 0.09
 
 
-def test_nutation_rate_real_part():
-    """Re Phi = int Re Lambda = ln(Omega / Omega(a)) - int sigma for a symmetric body.
+def test_nutation_rate():
+    """Phi = int Lambda: Re Phi = ln(Omega / Omega(a)) - int sigma, Im Phi = int Omega for a symmetric body.
 
-    docs/theory/burn.md, eq. (eq-burn-nutation-rate).
+    docs/theory/burn.md, eq. (eq-burn-nutation-rate) with delta = 0.
 
     The code's nutation phase on the full-thrust interval of the default burn, against the spin of the truth
-    model and the propellant integral of sigma.  Tolerance 1e-10 (the interval's Chebyshev interpolant;
-    the log term, 0.19, is as large as the decay).
+    model (rtol 1e-10, 401 samples), the propellant integral of sigma and Simpson's rule for int Omega.
+    Tolerance 1e-10 for the real part (the log term, 0.19, is as large as the decay) and 1e-7 relative for
+    the imaginary part (Simpson's rule on the samples).
     """
     sc = spinaxis.default_scenario()
     body, burn = sc.body.as_tuple(), sc.burn()
     coef = adiabatic.coefficients(sc.initial.rates[2], body, (0.0,) * 6, burn, 0.0, 57.0)
-    spin = truth.propagate_schedule(
-        sc.initial.as_tuple(), body, [(0.0, 57.0, (0.0,) * 6)], np.array([0.0, 57.0]), burn=burn
-    ).stack()[:, 2]
+    t = np.linspace(0.0, 57.0, 401)
+    spin_t = truth.propagate_schedule(sc.initial.as_tuple(), body, [(0.0, 57.0, (0.0,) * 6)], t, burn=burn).stack()
+    spin = spin_t[[0, -1], 2]
+    now = burn.at(t)
+    omega_t = (now.inertia[2] - now.inertia[1]) * spin_t[:, 2] / now.inertia[0]
+    assert abs(np.ravel(coef.nutation_phase)[-1].imag - simpson(omega_t, x=t)) < 1e-7 * simpson(omega_t, x=t)
     d_a, d_b = burn.at(0.0).inertia, burn.at(57.0).inertia
     omega_a, omega_b = ((d[2] - d[1]) * r / d[0] for d, r in ((d_a, spin[0]), (d_b, spin[1])))
     expected = np.log(omega_b / omega_a) - _integral_of_sigma(burn, 0.0, 57.0)
