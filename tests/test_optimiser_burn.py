@@ -229,11 +229,14 @@ def test_burn_time_without_a_burn_and_pulses_with_a_burn_are_refused(tmp_path, c
 def test_burn_time_corners_are_checked_at_their_burnouts():
     scenario = default_scenario()
     problem = design_problem(scenario, robust={"burn_time": 0.01, "inertia": 0.02})
-    assert len({case.corner for case in problem.cases}) == 1 + 2**4
+    samples = sorted({case.burn_time for case in problem.cases})
+    assert samples[0] == pytest.approx(-0.03) and samples[-1] == pytest.approx(0.03)
+    # Every inertia corner at every burn-time sample (0 among them), and the nominal body.
+    assert len({case.corner for case in problem.cases}) == 1 + 2**3 * len(samples)
     by_label = {case.label: case for case in problem.cases}
-    early, late = by_label["D1- D2- D3- burn-, t = 58.2 s"], by_label["D1- D2- D3- burn+, t = 61.8 s"]
+    early, late = by_label["D1- D2- D3- burn-3%, t = 58.2 s"], by_label["D1- D2- D3- burn+3%, t = 61.8 s"]
     assert early.time == pytest.approx(58.2) and late.time == pytest.approx(61.8)
-    assert by_label["D1- D2- D3- burn-"].time == 60.0 and early.burn_time == pytest.approx(-0.03)
+    assert by_label["D1- D2- D3- burn-3%"].time == 60.0 and early.burn_time == pytest.approx(-0.03)
     # The corner's motor: burn time stretched, burnout inertias scaled like those at ignition.
     assert early.motor.burnout == pytest.approx(scenario.propulsion.with_burn_time(-0.03).burnout, rel=1e-12)
     np.testing.assert_allclose(early.motor.inertia_burnout, 0.94 * np.array([850.0, 850.0, 1400.0]), rtol=1e-12)
@@ -245,6 +248,51 @@ def test_burn_time_corners_are_checked_at_their_burnouts():
 
 
 # -- burn-time robustness and the trade study ------------------------------------
+
+
+def _burnout_period(scenario):
+    """Body nutation period at burnout from the burning truth model's spin there: D1 = D2, so
+    Omega = ((D3 - D1) r + lam) / D1 with the burnout inertias."""
+    burn = scenario.burn()
+    end = scenario.propulsion.burnout
+    states = truth.propagate_schedule(
+        scenario.initial.as_tuple(),
+        scenario.body.as_tuple(),
+        scenario.schedule().kernel(),
+        np.array([0.0, end]),
+        burn=burn,
+    ).stack()
+    d1, _, d3 = scenario.propulsion.inertia_burnout
+    omega = ((d3 - d1) * states[-1][2] + scenario.body.lam) / d1
+    return 2.0 * np.pi / omega
+
+
+@pytest.mark.parametrize("dispersion", [0.001, 0.01])
+def test_burn_time_samples_move_the_burnout_by_an_eighth_of_a_nutation_period(dispersion):
+    from spinaxis.controllers.design.problem import MAX_BURN_TIME_SAMPLES
+
+    scenario = default_scenario()
+    problem = design_problem(scenario, robust={"burn_time": dispersion})
+    corners = {case.corner: case for case in problem.cases}
+    burnouts = np.sort([case.motor.burnout for case in corners.values()])
+    period = _burnout_period(scenario)
+    assert 1.2 < period < 1.5  # about 1.36 s: r = 7.4 rad/s, (1400 - 850) / 850
+    assert burnouts[0] == pytest.approx(60.0 * (1 - 3 * dispersion)) and burnouts[-1] == pytest.approx(
+        60.0 * (1 + 3 * dispersion)
+    )
+    # At most an eighth of a period apart (the nominal burn among them), and not needlessly finer.
+    steps = np.diff(burnouts)
+    assert period / 16 < np.max(steps) <= period / 8 * (1 + 1e-3)
+    assert len(burnouts) <= MAX_BURN_TIME_SAMPLES
+
+
+def test_burn_time_samples_stop_at_the_cap():
+    from spinaxis.controllers.design.problem import MAX_BURN_TIME_SAMPLES, burn_time_samples
+    from spinaxis.controllers.design.settings import RobustSection
+
+    samples = burn_time_samples(RobustSection(burn_time=0.03), period=0.1, burnout=60.0)
+    assert samples.size == MAX_BURN_TIME_SAMPLES and samples[0] == pytest.approx(-0.09) and samples[-1] == 0.09
+    assert burn_time_samples(RobustSection(burn_time=1e-6), period=1.3, burnout=60.0).size == 2
 
 
 def test_trade_study_covers_the_requested_dispersions(trade):

@@ -7,9 +7,10 @@ and nutation at ``t = duration`` at the least effort or fuel, within
 scenario's ``[control]`` and ``[propulsion]`` sections as plain numbers
 (:class:`DesignProblem`).  The tolerances must hold at every
 :class:`Case`: the nominal body at ``t = duration`` and, in a robust design,
-every corner of the dispersion box (:func:`robust_corners`); a corner whose
-burn time is dispersed is also checked at its own burnout
-(:func:`robust_cases`).  The closed-form predictors are in
+every corner of the dispersion box (:func:`robust_corners`).  A dispersed
+burn time is sampled across its whole interval, finer than the nutation
+phase at burnout turns (:func:`burn_time_samples`), and each sample is also
+checked at its own burnout (:func:`robust_cases`).  The closed-form predictors are in
 :mod:`~spinaxis.controllers.design.predictors` (the burn's in
 :mod:`spinaxis.burn`) and the NLP in
 :mod:`~spinaxis.controllers.design.transcription`.
@@ -66,6 +67,10 @@ __all__ = [
     "Corner",
     "DesignProblem",
     "design_problem",
+    "BURN_TIME_SPACING",
+    "MAX_BURN_TIME_SAMPLES",
+    "burn_time_samples",
+    "burnout_nutation_period",
     "robust_corners",
     "robust_cases",
     "terminal_residuals",
@@ -73,6 +78,14 @@ __all__ = [
 
 #: Unit of the cost of each cost kind.
 COST_UNITS = {"effort": "N^2 m^2 s", "fuel": "N m s"}
+
+#: Largest move of the burnout between neighbouring burn-time samples of a
+#: robust design, in body nutation periods at burnout (docs/guide/burn.md,
+#: "Robust over the burn-time interval").
+BURN_TIME_SPACING = 1.0 / 8.0
+#: Most burn-time samples of a robust design, the two ends included; past it
+#: the samples are spread evenly and further apart than :data:`BURN_TIME_SPACING`.
+MAX_BURN_TIME_SAMPLES = 41
 
 
 @dataclass(frozen=True)
@@ -86,7 +99,7 @@ class Case:
     Parameters
     ----------
     label : str
-        ``"nominal"``, a corner (``"D1+ D2- D3+"``, ``"burn-"``), followed
+        ``"nominal"``, a corner (``"D1+ D2- D3+"``, ``"burn-3%"``), followed
         by ``", t = 58.2 s"`` when the time is not ``time.duration``.
     corner : str
         The corner's label alone (the same for every time of a corner).
@@ -317,7 +330,7 @@ class DesignProblem:
         return terminal_residuals(final, self.state0, case.final_body, tolerances, spin=case.final_spin)
 
 
-def robust_corners(body5, rotor_momentum, robust, motor: Propulsion | None = None) -> list[Corner]:
+def robust_corners(body5, rotor_momentum, robust, motor: Propulsion | None = None, burn_times=None) -> list[Corner]:
     """The nominal body and the corners of the robust dispersion box.
 
     Parameters
@@ -333,12 +346,17 @@ def robust_corners(body5, rotor_momentum, robust, motor: Propulsion | None = Non
         The nominal motor; its burnout inertias follow the inertia
         dispersion and its burn time the burn-time dispersion.
 
+    burn_times : sequence of float, optional
+        The relative burn-time errors sampled across ``+-level sigma_burn``
+        (:func:`burn_time_samples`); default its two ends.
+
     Returns
     -------
     list of Corner
         Nominal first, then every combination of ``D_i (1 +- level
         sigma_inertia)`` (each axis independently), ``lambda3 (1 +- level
-        sigma_rotor)`` and the burn time ``(1 +- level sigma_burn)``.
+        sigma_rotor)`` and each burn-time error of ``burn_times`` (the
+        combination that is the nominal body is not repeated).
 
     Raises
     ------
@@ -351,11 +369,13 @@ def robust_corners(body5, rotor_momentum, robust, motor: Propulsion | None = Non
     nominal = tuple(float(v) for v in body5)
     dispersed = robust is not None and robust.burn_time > 0.0
     corners = [Corner("nominal", nominal, motor, 0.0 if dispersed else None)]
-    factors = [] if robust is None else _factors(robust, rotor_momentum, motor)
+    factors = [] if robust is None else _factors(robust, rotor_momentum, motor, burn_times)
     if not factors:
         return corners
     coupling = nominal[3] - rotor_momentum
     for combo in itertools.product(*factors):
+        if all(value == 0.0 and name.startswith("burn") for name, value in combo):
+            continue  # the nominal body, already first
         d = list(nominal[:3])
         lam3, stretch = rotor_momentum, 0.0
         for name, value in combo:
@@ -375,8 +395,9 @@ def robust_corners(body5, rotor_momentum, robust, motor: Propulsion | None = Non
     return corners
 
 
-def _factors(robust, rotor_momentum, motor) -> list[list[tuple[str, float]]]:
-    """The dispersed factors of the box: ``(name, value)`` at -level and +level sigma."""
+def _factors(robust, rotor_momentum, motor, burn_times=None) -> list[list[tuple[str, float]]]:
+    """The dispersed factors of the box: ``(name, value)`` at -level and +level sigma (the burn
+    time at each of ``burn_times``)."""
     level = robust.level
     factors: list[list[tuple[str, float]]] = []
     if robust.inertia > 0.0:
@@ -396,8 +417,111 @@ def _factors(robust, rotor_momentum, motor) -> list[list[tuple[str, float]]]:
                 "control.robust.burn_time",
                 "disperses the motor's burn time, but the scenario has no [propulsion] section (no burn)",
             )
-        factors.append([("burn-", -level * robust.burn_time), ("burn+", level * robust.burn_time)])
+        ends = (-level * robust.burn_time, level * robust.burn_time)
+        factors.append([(_burn_label(float(e)), float(e)) for e in (ends if burn_times is None else burn_times)])
     return factors
+
+
+def _burn_label(e: float) -> str:
+    """The label of a relative burn-time error, in percent (``"burn-1.5%"``)."""
+    return f"burn{100.0 * e:+.4g}%"
+
+
+def burnout_nutation_period(body5, motor: Propulsion, state0, disturbance, duration: float) -> float:
+    """Body nutation period of the nominal body at its burnout, s.
+
+    Parameters
+    ----------
+    body5 : sequence of 5 float
+        ``(D1, D2, D3, lam, mass)`` at ignition (kg m^2, N m s, kg).
+    motor : spinaxis.propulsion.Propulsion
+        The nominal motor.
+    state0 : sequence of 12 float
+        Initial state (rad/s, rad, m/s, m).
+    disturbance : sequence of (t_start, t_end, load6)
+        The scenario's loads (N m, N).
+    duration : float
+        Horizon of the control, s.
+
+    Returns
+    -------
+    float
+        ``2 pi / |Omega|`` with ``Omega`` of
+        :func:`spinaxis.analytic.nutation_frequency` (docs/theory/seed-model.md,
+        eq. (eq-nutation-frequency)) for the body at burnout (burnout
+        inertias and mass) and the spin rate there (the burn's closed form,
+        no control: the transverse torques do not change the spin).
+
+    Raises
+    ------
+    ModelError
+        The spin at burnout is unstable or not nutating (``Omega`` not real
+        and non-zero): the burn-time samples cannot be spaced by it.
+    """
+    corner = Corner("nominal", tuple(float(v) for v in body5), motor, 0.0)
+    body, spin = _state_at(state0, corner, disturbance, duration, float(motor.burnout))
+    omega = complex(analytic.nutation_frequency(body, spin))
+    if not (abs(omega.imag) <= 1e-12 * abs(omega) and abs(omega.real) > 0.0):
+        raise ModelError(
+            f"control.robust.burn_time: the body at burnout does not nutate (Omega = {omega!r} rad/s), "
+            "so the burn-time samples have no period to follow"
+        )
+    return 2.0 * math.pi / abs(omega.real)
+
+
+def burn_time_samples(
+    robust, period: float, burnout: float, spacing: float = BURN_TIME_SPACING, cap: int = MAX_BURN_TIME_SAMPLES
+) -> np.ndarray:
+    r"""Relative burn-time errors at which a robust design holds the tolerances.
+
+    The errors are spread evenly across ``[-level sigma, +level sigma]``, the
+    two ends included, with a step that moves the burnout by at most
+    ``spacing`` body nutation periods at burnout: ``n`` intervals with
+    ``n = ceil(2 level sigma burnout / (spacing period))``, and ``n + 1 <=
+    cap`` samples (beyond the cap the step is wider than ``spacing``).
+
+    Why this bounds the interval (docs/guide/burn.md, "Robust over the
+    burn-time interval"): after burnout the transverse rates and the
+    velocity increment of a burn-time error ``e`` are, to first order, a
+    slowly varying part plus a part turning with the nutation phase
+    ``Omega burnout e``, so a metric is the modulus of ``a(e) + b(e) exp(i
+    Omega burnout e)`` with ``a``, ``b`` slow.  With ``a`` and ``b``
+    constant and the phase advancing by at most ``pi / 4`` (``spacing =
+    1/8``) between samples whose moduli are at most ``T``, the modulus
+    between them is at most ``1.02 T`` (the arc between two points of the
+    disc of radius ``T`` bulges out of it by the sagitta of a ``pi / 4``
+    arc at most).  The change of ``a`` and ``b`` over one step is what is
+    left; the suite holds the worst case of a dense truth-model check within
+    20 % of the samples' worst.
+
+    Parameters
+    ----------
+    robust : RobustSection
+        Its ``burn_time`` (relative 1-sigma, > 0) and ``level``.
+    period : float
+        Body nutation period at burnout, s (:func:`burnout_nutation_period`).
+    burnout : float
+        Nominal burnout, s.
+    spacing : float, default :data:`BURN_TIME_SPACING`
+        Largest burnout move between samples, in nutation periods.
+    cap : int, default :data:`MAX_BURN_TIME_SAMPLES`
+        Most samples (>= 2).
+
+    Returns
+    -------
+    ndarray, shape (n + 1,)
+        Relative burn-time errors, increasing, symmetric about 0.
+
+    Examples
+    --------
+    >>> from spinaxis.controllers.design.settings import RobustSection
+    >>> burn_time_samples(RobustSection(burn_time=0.01), period=1.3, burnout=60.0).size
+    24
+    """
+    half = float(robust.level) * float(robust.burn_time)
+    step = spacing * float(period) / float(burnout)
+    intervals = max(1, math.ceil(2.0 * half / step - 1e-9))
+    return np.linspace(-half, half, min(intervals + 1, int(cap)))
 
 
 def _corner_motor(motor: Propulsion, inertia_factors, stretch: float) -> Propulsion:
@@ -500,8 +624,14 @@ def design_problem(scenario: Scenario, **overrides: Any) -> DesignProblem:
     disturbance = _disturbance(scenario)
     _check_mode(settings, scenario.propulsion, disturbance)
     state0 = tuple(float(v) for v in scenario.initial.as_tuple())
+    burn_times = None
+    if settings.robust is not None and settings.robust.burn_time > 0.0 and scenario.propulsion is not None:
+        period = burnout_nutation_period(
+            scenario.body.as_tuple(), scenario.propulsion, state0, disturbance, float(scenario.duration)
+        )
+        burn_times = burn_time_samples(settings.robust, period, scenario.propulsion.burnout)
     corners = robust_corners(
-        scenario.body.as_tuple(), scenario.body.rotor_momentum, settings.robust, scenario.propulsion
+        scenario.body.as_tuple(), scenario.body.rotor_momentum, settings.robust, scenario.propulsion, burn_times
     )
     cases = robust_cases(corners, state0, disturbance, float(scenario.duration))
     tolerances = settings.terminal.tolerances()

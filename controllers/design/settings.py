@@ -26,6 +26,7 @@ keys, wrong types, NaN or inf are errors that name the dotted TOML path
     pointing = 1e-4               # rad
     # nutation = 1e-4             # rad
     [control.robust]              # optional: relative 1-sigma dispersions, checked at +-level sigma
+                                  # (the burn time across the whole interval)
     inertia = 0.03
     rotor_momentum = 0.0
     burn_time = 0.0               # relative, the motor's burn time (needs [propulsion])
@@ -120,8 +121,11 @@ class RobustSection(Section):
     ``1 +- level * burn_time`` at constant total impulse
     (:meth:`spinaxis.propulsion.Propulsion.with_burn_time`, docs/theory/burn.md), so it
     needs a ``[propulsion]`` section.  The design must meet the tolerances
-    at every corner of that box and at the nominal body; a burn-time corner
-    is checked at its own burnout and at the end of its horizon
+    at every corner of that box and at the nominal body; the burn time is
+    not taken at its two ends only but at errors sampled across ``+-level
+    * burn_time``, finer than the nutation phase at burnout turns
+    (:func:`~spinaxis.controllers.design.problem.burn_time_samples`), each
+    checked at its own burnout and at the end of its horizon
     (:func:`~spinaxis.controllers.design.problem.robust_cases`).
     """
 
