@@ -7,7 +7,10 @@ with ``burn=``, run again here with the motor stretched here by
 here, and the frozen linear matrices of ``spinaxis.linear``.
 
 The trade study runs the default 40 segments (1.5 s, three half spin periods
-each); its four designs and their truth-model checks take about 30 s.
+each) at the three smaller dispersions of the default trade (the 3 % point,
+with its 41 burn-time samples, is left to notebook 06 for its cost); its
+designs and their truth-model checks across the burn-time interval take a
+few minutes.
 """
 
 from __future__ import annotations
@@ -56,9 +59,13 @@ def _truth_metrics(scenario, profile, *, stretch=0.0, end=None):
     return metrics_from_state(states[0], states[-1], body)
 
 
+#: The dispersions of the trade fixture.
+DISPERSIONS = TRADE_DISPERSIONS[:3]
+
+
 @pytest.fixture(scope="module")
 def trade():
-    return burn_time_trade(default_scenario())
+    return burn_time_trade(default_scenario(), DISPERSIONS)
 
 
 # -- the predictor ---------------------------------------------------------------
@@ -295,8 +302,56 @@ def test_burn_time_samples_stop_at_the_cap():
     assert burn_time_samples(RobustSection(burn_time=1e-6), period=1.3, burnout=60.0).size == 2
 
 
+def _dense_worst(scenario, result, interior=25):
+    """Worst truth-model coning and drift at ``interior`` burn-time errors inside the design's
+    interval, placed between the grid of the package's own interval check, each taken at its
+    burnout and at the end of its horizon (run here, independently of the package's check)."""
+    robust = result.problem.settings.robust
+    half = robust.level * robust.burn_time
+    grid = np.linspace(-half, half, interior + 2)
+    errors = 0.5 * (grid[:-1] + grid[1:])[:interior]
+    worst = {"coning": 0.0, "drift": 0.0}
+    for e in errors:
+        burnout = scenario.propulsion.with_burn_time(e).burnout
+        for end in {burnout, max(60.0, burnout)}:
+            m = _truth_metrics(scenario, result.profile, stretch=e, end=end)
+            for name in worst:
+                worst[name] = max(worst[name], float(m[name]))
+    return worst
+
+
+def test_the_reported_worst_case_is_the_dense_truth_checks(trade):
+    # The 1 % design holds its tolerances at the burn-time samples; flown at 25 errors between
+    # them on the truth model, the worst case stays within 20 % of what the summary reports,
+    # and of the samples' own worst case (the sampling bound of burn_time_samples).
+    point = next(p for p in trade if p.dispersion == 0.01)
+    result = point.result
+    summary = result.summary["robust"]
+    dense = _dense_worst(default_scenario(), result)
+    samples = {name: max(getattr(b.verified, name) for b in result.bodies) for name in dense}
+    for name, value in dense.items():
+        assert summary["worst_verified"][name] == pytest.approx(value, rel=0.2), name
+        assert samples[name] == pytest.approx(value, rel=0.2), name
+        assert summary["worst_verified"][name] >= samples[name]
+    interval = summary["interval"]
+    assert interval["interior"] >= 25 and interval["burn_time"] == pytest.approx([-0.03, 0.03])
+    for name in ("coning", "drift"):
+        where = interval["worst"][name]
+        assert -0.03 <= where["burn_time"] <= 0.03 and where["value"] <= summary["worst_verified"][name]
+    assert summary["met"] == all(summary["worst_verified"][k] <= v for k, v in result.problem.tolerances.items())
+
+
+def test_the_trade_is_monotone_in_the_dispersion(trade):
+    # A wider burn-time interval contains the narrower one, so the best worst case cannot fall.
+    coning = [p.coning for p in trade]
+    assert all(b > a for a, b in zip(coning, coning[1:])), coning
+    assert coning[0] > 1e-5  # none meets 1e-5 rad/s over its interval
+    # The drift tolerance is active at every point; between the samples it is missed by a few per cent.
+    assert all(1e-3 * 0.98 <= p.drift <= 1e-3 * 1.2 for p in trade), [p.drift for p in trade]
+
+
 def test_trade_study_covers_the_requested_dispersions(trade):
-    assert [p.dispersion for p in trade] == list(TRADE_DISPERSIONS)
+    assert [p.dispersion for p in trade] == list(DISPERSIONS) == [0.001, 0.003, 0.01]
     for point in trade:
         assert point.requested == TOLERANCES and point.result is not None
         lo, hi = point.burnouts
@@ -307,18 +362,27 @@ def test_trade_study_covers_the_requested_dispersions(trade):
         assert point.to_dict()["robustness_cost"] == point.robustness_cost
 
 
-def test_trade_points_hold_at_every_corner_on_the_truth_model(trade):
+def test_trade_points_hold_at_every_sample_on_the_truth_model(trade):
+    # Every case meets the point's tolerances on the package's truth runs; the nominal case,
+    # the two ends and two seeded cases of each point are flown again here (all of them would
+    # take a minute at the 41 samples of 3 %).
     scenario = default_scenario()
+    rng = np.random.default_rng(7)
     for point in trade:
         result = point.result
-        for case, body in zip(result.problem.cases, result.bodies):
-            stretch = 0.0 if case.burn_time is None else case.burn_time
-            verified = _truth_metrics(scenario, result.profile, stretch=stretch, end=case.time)
+        cases = result.problem.cases
+        chosen = {0, 1, len(cases) - 1, *rng.choice(np.arange(2, len(cases) - 1), 2, replace=False).tolist()}
+        for k, (case, body) in enumerate(zip(cases, result.bodies)):
             for name, tol in point.tolerances.items():
-                assert verified[name] <= tol, (point.dispersion, case.label, name)
-                assert getattr(body.verified, name) == pytest.approx(float(verified[name]), rel=1e-5)
-        worst = {name: max(float(getattr(b.verified, name)) for b in result.bodies) for name in ("coning", "drift")}
-        assert point.coning == worst["coning"] and point.drift == worst["drift"]
+                assert getattr(body.verified, name) <= tol, (point.dispersion, case.label, name)
+            if k in chosen:
+                stretch = 0.0 if case.burn_time is None else case.burn_time
+                verified = _truth_metrics(scenario, result.profile, stretch=stretch, end=case.time)
+                for name in point.tolerances:
+                    assert getattr(body.verified, name) == pytest.approx(float(verified[name]), rel=1e-5)
+        # The point reports the worst case over the samples and the interval check.
+        flown = [b.verified for b in result.bodies] + list(result.interval.metrics)
+        assert point.coning == max(m.coning for m in flown) and point.drift == max(m.drift for m in flown)
 
 
 def test_trade_points_that_miss_name_the_tolerance_and_its_best_value(trade):
@@ -328,31 +392,41 @@ def test_trade_points_that_miss_name_the_tolerance_and_its_best_value(trade):
         first = point.failures[0]
         assert first.tolerance in TOLERANCES and first.best > TOLERANCES[first.tolerance]
         assert f"the {first.tolerance} tolerance" in first.message and "best achievable" in first.message
-        # The reported design meets the relaxed tolerance at its best achievable value.
+        # The reported design meets the relaxed tolerance at its best achievable value at
+        # every burn-time sample, and within 20 % of it between them.
         assert point.tolerances[first.tolerance] == pytest.approx(first.best * 1.05 / 0.99, rel=0.2)
-        assert getattr(point, first.tolerance) <= point.tolerances[first.tolerance]
+        samples = max(getattr(b.verified, first.tolerance) for b in point.result.bodies)
+        assert samples <= point.tolerances[first.tolerance]
+        assert getattr(point, first.tolerance) <= 1.2 * point.tolerances[first.tolerance]
 
 
 def test_robust_design_costs_more_than_the_nominal_one(trade, default_design):
     point = next(p for p in trade if p.dispersion == 0.01)
     result = point.result
-    assert point.met and result.nominal_cost == pytest.approx(optimise(default_scenario(), verify=False).cost, rel=1e-6)
+    # The nominal design it is compared with is held to the same (relaxed) tolerances.
+    relaxed = optimise(default_scenario(), verify=False, terminal=point.tolerances)
+    assert result.nominal_cost == pytest.approx(relaxed.cost, rel=1e-6) and result.cost > 5 * result.nominal_cost
     assert result.summary["robust"]["robustness_cost"] == pytest.approx(result.cost / result.nominal_cost)
     assert "robustness costs effort" in format_report(result.summary)
     cases = result.summary["robust"]["cases"]
-    assert [c["body"] for c in cases] == ["nominal", "burn-", "burn-, t = 58.2 s", "burn+, t = 61.8 s"]
-    assert [c["burn_time"] for c in cases] == pytest.approx([0.0, -0.03, -0.03, 0.03])
-    assert [c["time"] for c in cases] == pytest.approx([60.0, 60.0, 58.2, 61.8])
-    # The nominal design misses at the burn-time corners.
+    assert [c["body"] for c in cases[:4]] == ["nominal", "burn-3%", "burn-3%, t = 58.2 s", "burn-2.727%"]
+    assert cases[-1]["body"] == "burn+3%, t = 61.8 s" and cases[-1]["time"] == pytest.approx(61.8)
+    # Samples before burnout at 60 s are checked at their burnout too, the later ones at it only.
+    early = [c for c in cases if c["burn_time"] < 0.0]
+    assert len(early) == 2 * len([c for c in cases if c["burn_time"] > 0.0])
+    # The nominal design misses at the burn-time samples.
     nominal = evaluate_profile(result.problem, default_design.profile)
     assert max(m.coning for m in nominal) > TOLERANCES["coning"]
 
 
-def test_an_infeasible_burn_time_design_names_the_tolerance():
+def test_an_infeasible_burn_time_design_names_the_tolerance(trade):
     with pytest.raises(OptimisationError) as info:
         optimise(default_scenario(), robust={"burn_time": 0.001}, verify=False)
     assert info.value.tolerance == "coning" and info.value.best > 1e-5
     assert "best achievable coning" in str(info.value)
+    # Over the whole interval no dispersion of the trade meets 1e-5 rad/s within 50 N m.
+    assert not any(p.met for p in trade)
+    assert all(p.failures[0].tolerance == "coning" and p.failures[0].best > 1e-4 for p in trade)
 
 
 def test_the_design_carries_the_small_angle_estimate_of_its_run(default_design):
@@ -372,3 +446,35 @@ def test_a_design_outside_the_domain_warns_naming_the_quantity():
     with pytest.warns(ValidityWarning, match="attitude"):
         result = optimise(slow, solver="qp", terminal={"coning": 1e-3, "drift": 1.0, "pointing": 1.5})
     assert "attitude" in result.validity.quantities()
+
+
+def test_cli_says_met_only_when_the_interval_meets_the_tolerances(trade, tmp_path, capsys, monkeypatch):
+    # The 1 % robust design, held to the requested tolerances (1e-5 rad/s) it misses over
+    # the interval: the summary reports the worst case and the command exits 3 naming it;
+    # held to tolerances just above its worst case, it exits 0 and says they are met.
+    import spinaxis.controllers.design.optimise as module
+
+    result = next(p for p in trade if p.dispersion == 0.01).result
+
+    def held_to(tolerances):
+        return dataclasses.replace(
+            result,
+            problem=dataclasses.replace(result.problem, tolerances=tolerances),
+            interval=dataclasses.replace(result.interval, tolerances=tolerances),
+        )
+
+    above = {k: 1.01 * result.worst_verified[k] for k in TOLERANCES}
+    args = ["optimise", "--out", str(tmp_path / "p.csv"), "--summary", str(tmp_path / "s.json"), "--quiet"]
+    for design, status in ((held_to(dict(TOLERANCES)), 3), (held_to(above), 0)):
+        monkeypatch.setattr(module, "optimise", lambda scenario, _design=design, **_: _design)
+        assert main(args) == status
+        out, err = capsys.readouterr()
+        summary = json.loads((tmp_path / "s.json").read_text())["robust"]
+        assert summary["met"] is (status == 0) and summary["interval"]["met"] is (status == 0)
+        if status == 3:
+            worst = summary["interval"]["worst"]["coning"]
+            assert "tolerances missed" in out
+            line = err.strip().splitlines()[-1]
+            assert "coning" in line and f"{worst['value']:.3g}" in line and "burn-time interval" in line
+        else:
+            assert "tolerances met" in out and err == ""

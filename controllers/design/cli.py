@@ -16,7 +16,7 @@ from spinaxis.quantities import METRIC_NAMES, METRIC_UNITS
 __all__ = ["COMMAND", "format_report"]
 
 #: Unit shown by the progress bar per stage of :func:`~spinaxis.controllers.design.optimise.optimise`.
-_PROGRESS_UNITS = {"starts": "start", "corners": "body", "uncontrolled": "body"}
+_PROGRESS_UNITS = {"starts": "start", "corners": "body", "uncontrolled": "body", "interval": "body"}
 
 
 def _fmt(value) -> str:
@@ -68,9 +68,22 @@ def format_report(summary: dict) -> str:
     robust = summary.get("robust")
     if robust and robust.get("worst_verified"):
         worst = robust["worst_verified"]
+        interval = robust.get("interval")
+        where = "" if interval is None else f" and {len(interval['points'])} across the burn-time interval"
         lines.append(
-            f"robust: {len(robust['cases'])} bodies; worst verified " + ", ".join(f"{k} {_fmt(worst[k])}" for k in tol)
+            f"robust: {len(robust['cases'])} bodies{where}; worst verified "
+            + ", ".join(f"{k} {_fmt(worst[k])}" for k in tol)
+            + ("; tolerances met" if robust.get("met") else "; tolerances missed")
         )
+        if interval is not None:
+            lines.append(
+                "worst over the burn-time interval: "
+                + ", ".join(
+                    f"{k} {_fmt(w['value'])} at a burn-time error of {w['burn_time']:+.3%} (t = {w['time']:.4g} s)"
+                    for k, w in interval["worst"].items()
+                    if k in ("coning", "drift")
+                )
+            )
     if robust and robust.get("nominal_cost") is not None:
         ratio = robust.get("robustness_cost")
         lines.append(
@@ -125,6 +138,7 @@ def _run(args: argparse.Namespace) -> int:
     from spinaxis.progress import progress_bar
 
     from . import io
+    from .diagnostics import interval_miss
     from .optimise import optimise
     from .verification import compare_trajectories
 
@@ -151,6 +165,9 @@ def _run(args: argparse.Namespace) -> int:
         written.append(optimisation_figure(result, controlled, uncontrolled, args.plot))
     print(format_report(result.summary))
     print("wrote " + ", ".join(written))
+    missed = interval_miss(result)
+    if missed is not None:
+        raise missed
     return 0
 
 
@@ -163,7 +180,9 @@ COMMAND = Command(
         "effort or fuel within max_torque. The predictor is the closed-form model inside a "
         "CasADi problem (IPOPT, or the convex QP path), the burn's closed form when the scenario "
         "has [propulsion]; the profile is then re-checked on the nonlinear (burning) truth model. "
-        "Exit status 3 when the solve fails or a tolerance cannot be met."
+        "Exit status 3 when the solve fails or a tolerance cannot be met, and, with [control.robust] "
+        "burn_time, when the worst case over the burn-time interval misses a tolerance (the profile and "
+        "the summary are written first)."
     ),
     epilog=(
         "examples:\n"

@@ -15,7 +15,8 @@ tolerance to blame, in this order:
 
 :func:`phase_hint` adds a note when the control segments last a multiple of
 half a spin period.  :func:`verification_error` is the error of a profile
-whose truth-model metrics miss a tolerance.
+whose truth-model metrics miss a tolerance, :func:`interval_miss` that of a
+robust design whose worst case over the burn-time interval misses one.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ __all__ = [
     "phase_hint",
     "metric_from_scaled",
     "verification_error",
+    "interval_miss",
 ]
 
 #: Slack on a scaled constraint ``|e|^2 <= 1`` accepted as met by the solver.
@@ -372,4 +374,34 @@ def verification_error(problem: DesignProblem, miss, predicted, status: str, use
         status="verification_failed",
         tolerance=name,
         result=result,
+    )
+
+
+def interval_miss(result):
+    """The error of a robust design whose worst case over the burn-time interval misses a tolerance.
+
+    Parameters
+    ----------
+    result : OptimisationResult
+
+    Returns
+    -------
+    OptimisationError or None
+        Naming the metric most over its tolerance, its worst value and the
+        burn-time error where it occurs (exit status 3 on the command
+        line); None when the interval is not checked or meets the tolerances.
+    """
+    interval = result.interval
+    if interval is None or interval.met:
+        return None
+    name, value, tol = interval.misses[0]
+    where = interval.worst(name)
+    return OptimisationError(
+        f"the robust design misses the {name} tolerance {tol:.3g} {METRIC_UNITS[name]} over the burn-time "
+        f"interval: worst {name} {value:.3g} {METRIC_UNITS[name]} at a burn-time error of "
+        f"{where['burn_time']:+.3%} (t = {where['time']:.4g} s)",
+        status=result.status,
+        tolerance=name,
+        result=result,
+        best=value,
     )

@@ -32,7 +32,18 @@ Truth-model correction
     truth-minus-closed-form difference of the last profile (a constant
     parameter of the NLP: still no integration inside the problem), at most
     ``corrections`` times.  A profile whose truth-model metrics miss a
-    tolerance is never returned: :class:`OptimisationError` is raised.
+    tolerance at a case of the problem is never returned:
+    :class:`OptimisationError` is raised.
+
+Burn-time interval
+    With ``[control.robust] burn_time``, the cases are burn-time samples
+    finer than the nutation phase at burnout turns
+    (:func:`~spinaxis.controllers.design.problem.burn_time_samples`), and
+    the verification also flies the profile at burn-time errors between
+    them (:func:`~spinaxis.controllers.design.verification.interval_check`).
+    :attr:`OptimisationResult.worst_verified` is the worst case over both,
+    and :attr:`OptimisationResult.met` says whether it meets the
+    tolerances; ``spinaxis optimise`` exits with status 3 when it does not.
 """
 
 from __future__ import annotations
@@ -67,7 +78,7 @@ class BodyResult:
     Attributes
     ----------
     body : str
-        ``"nominal"`` or the case's label (``"D1+ D2- D3+"``, ``"burn-, t = 58.2 s"``).
+        ``"nominal"`` or the case's label (``"D1+ D2- D3+"``, ``"burn-3%, t = 58.2 s"``).
     inertia : tuple of 3 float
         ``D1, D2, D3``, kg m^2 (at ignition with a burn).
     lam : float
@@ -163,6 +174,10 @@ class OptimisationResult:
         The small-angle models' estimate of their own error on the designed
         run of the nominal body (None without verification); a
         :class:`~spinaxis.errors.ValidityWarning` names a flagged quantity.
+    interval : IntervalCheck or None
+        With a dispersed burn time and verification: the truth-model
+        metrics across the whole burn-time interval
+        (:func:`~spinaxis.controllers.design.verification.interval_check`).
     """
 
     profile: np.ndarray
@@ -179,6 +194,7 @@ class OptimisationResult:
     nominal_cost: float | None = None
     solver_state: dict = dataclasses.field(default_factory=dict, repr=False)
     validity: Any = None
+    interval: Any = None
 
     @property
     def predicted(self) -> TerminalMetrics:
@@ -207,10 +223,22 @@ class OptimisationResult:
 
     @property
     def worst_verified(self) -> TerminalMetrics | None:
-        """Largest truth-model value of each metric over the bodies (None without verification)."""
+        """Largest truth-model value of each metric over the bodies and, with a dispersed burn
+        time, over the burn-time interval (:attr:`interval`); None without verification."""
         if self.verified is None:
             return None
-        return TerminalMetrics.worst([b.verified for b in self.bodies])
+        flown = [b.verified for b in self.bodies]
+        if self.interval is not None:
+            flown += list(self.interval.metrics)
+        return TerminalMetrics.worst(flown)
+
+    @property
+    def met(self) -> bool | None:
+        """True when :attr:`worst_verified` meets every tolerance (None without verification)."""
+        worst = self.worst_verified
+        if worst is None:
+            return None
+        return all(worst[name] <= tol for name, tol in self.problem.tolerances.items())
 
     @property
     def effort(self) -> float:
@@ -269,9 +297,13 @@ class OptimisationResult:
             ``impulse``, ``tolerances``, ``margin``, ``corrections``; with
             a burn ``burn`` (``burnout_s``, ``propellant_kg``,
             ``predictor``); in robust mode ``robust`` (``cases``,
-            ``worst_predicted``, ``worst_verified``, ``nominal_cost`` and
-            ``robustness_cost``, the ratio of the costs); after a
-            verification ``validity`` (:meth:`spinaxis.validity.Validity.to_dict`).
+            ``worst_predicted``, ``worst_verified`` (over the cases and the
+            burn-time interval), ``met`` (:attr:`met`), ``interval``
+            (:meth:`~spinaxis.controllers.design.verification.IntervalCheck.to_dict`,
+            None when the burn time is not dispersed or without
+            verification), ``nominal_cost`` and ``robustness_cost``, the
+            ratio of the costs); after a verification ``validity``
+            (:meth:`spinaxis.validity.Validity.to_dict`).
         """
         problem = self.problem
         summary: dict[str, Any] = {
@@ -310,6 +342,8 @@ class OptimisationResult:
                 "cases": [b.to_dict() for b in self.bodies],
                 "worst_predicted": self.worst_predicted.to_dict(),
                 "worst_verified": _as_dict(self.worst_verified),
+                "met": self.met,
+                "interval": None if self.interval is None else self.interval.to_dict(),
                 "nominal_cost": self.nominal_cost,
                 "robustness_cost": self.robustness_cost,
             }
@@ -412,6 +446,7 @@ class _Design:
         self.verified: list[TerminalMetrics] | None = None
         self.uncontrolled: list[TerminalMetrics] | None = None
         self.nominal_cost: float | None = None
+        self.interval = None
 
     @property
     def _solver_options(self) -> dict | None:
@@ -513,8 +548,27 @@ class _Design:
     # -- stage 3 ------------------------------------------------------------
 
     def compare_uncontrolled(self) -> None:
-        """The truth model without control, for comparison."""
-        self.uncontrolled = terminal_metrics(self.problem, self._truth(np.zeros((0, 4)), "uncontrolled"))
+        """The truth model without control, for comparison.
+
+        With a dispersed burn time the many burn-time samples differ little
+        without control, so only the nominal body is flown; the other
+        cases' ``uncontrolled`` stay None.
+        """
+        problem = self.problem
+        sampled = any(case.burn_time not in (None, 0.0) for case in problem.cases)
+        if sampled:
+            problem = dataclasses.replace(problem, cases=problem.cases[:1])
+        finals = verification.truth_final_states(
+            problem, np.zeros((0, 4)), progress=self.progress, stage="uncontrolled", **self.options.truth_options
+        )
+        flown = terminal_metrics(problem, finals)
+        self.uncontrolled = flown + [None] * (len(self.problem.cases) - len(flown))
+
+    def check_interval(self) -> None:
+        """With a dispersed burn time: the truth model across the whole burn-time interval."""
+        self.interval = verification.interval_check(
+            self.problem, self.profile, progress=self.progress, **self.options.truth_options
+        )
 
     def compare_nominal(self) -> None:
         """Robust design: the cost of the design for the nominal body alone, for comparison.
@@ -570,6 +624,7 @@ class _Design:
             bodies=bodies,
             pulses=self.pulses,
             nominal_cost=self.nominal_cost,
+            interval=self.interval,
             solver_state={
                 "x": self.out["x"],
                 "lam_x": self.out["lam_x"],
@@ -633,7 +688,8 @@ def optimise(
         ``progress(stage, done, total)`` (:mod:`spinaxis.progress`):
         ``"starts"`` for the pulse-mode starts, ``"corners"`` and
         ``"uncontrolled"`` for the truth-model runs of each corner of a
-        robust design (``done`` counts its cases).
+        robust design (``done`` counts its cases), ``"interval"`` for the
+        runs across the burn-time interval.
     **control
         Keys of ``[control]`` overriding the scenario's (``segments``,
         ``axes``, ``max_torque``, ``cost``, ``mode``, ``pulses``,
@@ -675,6 +731,7 @@ def optimise(
     if verify:
         design.verify()
         design.compare_uncontrolled()
+        design.check_interval()
     design.compare_nominal()
     result = design.result()
     if verify:

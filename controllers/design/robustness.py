@@ -4,18 +4,27 @@ A solid motor's burn time varies with its grain temperature at constant
 total impulse (docs/theory/burn.md, "The equations of motion of a burning
 body": burn-time dispersion), and a profile designed for
 the nominal burn keeps little of its reduction when the burn ends earlier
-or later.  ``[control.robust] burn_time`` adds the corners at ``+-level``
-sigma to the design problem (:func:`~spinaxis.controllers.design.problem.robust_corners`),
-each checked at its own burnout and at the end of its horizon.
+or later.  ``[control.robust] burn_time`` holds the tolerances at burn-time
+errors sampled across ``+-level`` sigma, finer than the nutation phase at
+burnout turns (:func:`~spinaxis.controllers.design.problem.burn_time_samples`),
+each checked at its own burnout and at the end of its horizon, and the
+verification flies the design between the samples too
+(:func:`~spinaxis.controllers.design.verification.interval_check`).
 
 :func:`burn_time_trade` runs that robust design for several dispersions
 and collects, per dispersion, a :class:`TradePoint`: whether the requested
-tolerances are met, the worst coning and drift over every case on the
-truth model, the effort and the effort of the nominal design.  Where a
-tolerance cannot be met, the point keeps the error (which names the
-tolerance and the best achievable value) and the design is repeated with
-that tolerance relaxed to the best achievable value, so that the point
-still says what a robust design achieves and at what effort.
+tolerances are met over the whole interval, the worst coning and drift
+over it on the truth model, the effort and the effort of the nominal
+design.  Where a tolerance cannot be met, the point keeps the error (which
+names the tolerance and the best achievable value) and the design is
+repeated with that tolerance relaxed to the best achievable value, so that
+the point still says what a robust design achieves and at what effort.  A
+design that holds its tolerances at the burn-time samples but misses one
+between them (by a few per cent, docs/guide/burn.md) is reported as it is,
+with that miss as its last failure.  The effort of points whose tolerances
+were relaxed differently is not comparable from one point to the next.
+A wider interval contains the narrower ones, so the best worst case grows
+with the dispersion (docs/guide/burn.md, "Robust over the burn-time interval").
 
 Call it from a notebook or a script::
 
@@ -38,6 +47,7 @@ from spinaxis.errors import ScenarioError
 from spinaxis.progress import Progress, report
 from spinaxis.scenario import Scenario
 
+from .diagnostics import interval_miss
 from .errors import OptimisationError
 from .optimise import OptimisationResult, optimise
 from .problem import COST_UNITS, design_problem
@@ -71,7 +81,8 @@ class TradeFailure:
         The tolerance asked for, in the metric's unit.
     best : float or None
         The best achievable value the error gives (the worst truth-model
-        value for a truth-model miss), in the metric's unit.
+        value for a truth-model miss, at the cases or over the burn-time
+        interval), in the metric's unit.
     message : str
         The one-line error.
     """
@@ -105,19 +116,20 @@ class TradePoint:
     burnouts : tuple of 2 float
         Burnout of the early and the late corner, s.
     met : bool
-        True when the requested tolerances hold at every case on the truth
-        model.
+        True when the requested tolerances hold on the truth model at every
+        case and across the burn-time interval.
     requested : dict
         The tolerances asked for, ``{metric: value}``.
     tolerances : dict
         The tolerances of the reported design: the requested ones, or the
         relaxed ones after a failure (empty when no design was found).
     coning : float or None
-        Worst truth-model coning over the cases, rad/s (None without a design).
+        Worst truth-model coning over the cases and the burn-time interval,
+        rad/s (None without a design).
     drift : float or None
-        Worst truth-model drift over the cases, m/s.
+        Worst truth-model drift over the cases and the interval, m/s.
     pointing : float or None
-        Worst truth-model pointing over the cases, rad.
+        Worst truth-model pointing over the cases and the interval, rad.
     cost : float or None
         Cost of the design (effort in N^2 m^2 s, or impulse in N m s).
     nominal_cost : float or None
@@ -247,13 +259,22 @@ def _point(scenario: Scenario, robust: dict, base, attempts: int, control: dict)
     result = None
     for _ in range(attempts + 1):
         try:
-            result = optimise(scenario, **{**control, "robust": robust, "terminal": tolerances})
-            break
+            attempt = optimise(scenario, **{**control, "robust": robust, "terminal": tolerances})
         except OptimisationError as exc:
-            failures.append(_failure(exc, requested))
-            tolerances = _relaxed(tolerances, exc, base.margin)
-            if tolerances is None:
-                break
+            missed = exc
+        else:
+            result, missed = attempt, interval_miss(attempt)
+            if missed is not None:
+                # Held at the samples, missed between them: reported as it is, not designed again.
+                failures.append(_failure(missed, requested))
+            break
+        failures.append(_failure(missed, requested))
+        relaxed = _relaxed(tolerances, missed, base.margin)
+        if relaxed is None:
+            break
+        tolerances = relaxed
+    if result is not None:
+        tolerances = dict(result.problem.tolerances)
     motor = scenario.propulsion
     burnouts = tuple(motor.with_burn_time(s * robust["level"] * robust["burn_time"]).burnout for s in (-1.0, 1.0))
     worst = None if result is None else result.worst_verified
@@ -261,7 +282,7 @@ def _point(scenario: Scenario, robust: dict, base, attempts: int, control: dict)
         dispersion=robust["burn_time"],
         level=robust["level"],
         burnouts=burnouts,
-        met=result is not None and not failures,
+        met=result is not None and not failures and result.met is not False,
         requested=requested,
         tolerances={} if result is None else dict(tolerances),
         coning=None if worst is None else worst.coning,
@@ -284,7 +305,7 @@ def _best(exc: OptimisationError) -> float | None:
 
 
 def _failure(exc: OptimisationError, requested: dict) -> TradeFailure:
-    """The failure of one attempt, with the best value it reports."""
+    """The failure of one attempt, with the best value it reports (the worst value of an interval miss)."""
     return TradeFailure(exc.tolerance, requested.get(exc.tolerance), _best(exc), str(exc))
 
 

@@ -7,10 +7,16 @@ every case of the problem (the nominal body and, in a robust design, each
 corner of the dispersion box, at each of its times).  The metrics are those
 of :func:`spinaxis.trajectory.metrics_from_state` with the body at the
 case's time, held in a :class:`TerminalMetrics`.
+
+With a dispersed burn time, :func:`interval_check` flies the profile at
+burn-time errors spread across the whole ``+-level sigma`` interval, not
+only at the samples the design holds (docs/guide/burn.md, "Robust over the
+burn-time interval"), so that the worst case reported is the interval's.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import astuple, dataclass, fields
 
@@ -23,9 +29,12 @@ from spinaxis.quantities import METRIC_NAMES
 from spinaxis.scenario import Scenario
 from spinaxis.trajectory import metrics_from_state
 
-from .problem import DesignProblem
+from .problem import Corner, DesignProblem, _burn_label, robust_cases
 
 __all__ = [
+    "INTERVAL_POINTS",
+    "IntervalCheck",
+    "interval_check",
     "TerminalMetrics",
     "terminal_metrics",
     "truth_final_states",
@@ -251,6 +260,198 @@ def misses(problem: DesignProblem, metrics: Sequence[TerminalMetrics]) -> list[t
             if not m[name] <= tol:
                 out.append((m[name] / tol, name, label, m[name]))
     return sorted(out, reverse=True)
+
+
+#: Fewest burn-time errors strictly inside ``+-level sigma`` that :func:`interval_check` flies.
+INTERVAL_POINTS = 25
+
+
+@dataclass(frozen=True)
+class IntervalCheck:
+    """Truth-model metrics of a profile across the burn-time interval.
+
+    Attributes
+    ----------
+    burn_times : ndarray, shape (n + 2,)
+        Relative burn-time errors flown: ``n`` inside ``+-level sigma`` and
+        the two ends, increasing.
+    interior : int
+        ``n``, the errors strictly inside the interval.
+    cases : tuple of Case
+        The runs' cases: per corner of the other dispersed factors
+        (``"nominal"`` without them) and per burn-time error, its burnout
+        and the end of its horizon (:func:`~spinaxis.controllers.design.problem.robust_cases`).
+    metrics : tuple of TerminalMetrics
+        One per case, on the truth model.
+    tolerances : dict
+        The requested tolerances ``{metric: value}``.
+    """
+
+    burn_times: np.ndarray
+    interior: int
+    cases: tuple
+    metrics: tuple
+    tolerances: dict
+
+    @property
+    def worst_metrics(self) -> TerminalMetrics:
+        """The largest truth-model value of each metric over the interval."""
+        return TerminalMetrics.worst(self.metrics)
+
+    def worst(self, name: str) -> dict:
+        """Where metric ``name`` is largest over the interval.
+
+        Parameters
+        ----------
+        name : str
+            A metric name (:data:`spinaxis.quantities.METRIC_NAMES`).
+
+        Returns
+        -------
+        dict
+            ``value`` (the metric's unit), ``burn_time`` (relative error),
+            ``time`` (s, when the metric is taken) and ``body`` (the case's label).
+        """
+        k = int(np.argmax([m[name] for m in self.metrics]))
+        case = self.cases[k]
+        return {
+            "value": float(self.metrics[k][name]),
+            "burn_time": case.burn_time,
+            "time": case.time,
+            "body": case.label,
+        }
+
+    @property
+    def misses(self) -> list[tuple[str, float, float]]:
+        """The tolerances the interval's worst case misses: ``(metric, worst value, tolerance)``, worst ratio first."""
+        worst = self.worst_metrics
+        out = [(name, worst[name], tol) for name, tol in self.tolerances.items() if not worst[name] <= tol]
+        return sorted(out, key=lambda item: item[1] / item[2], reverse=True)
+
+    @property
+    def met(self) -> bool:
+        """True when the worst case over the interval meets every tolerance."""
+        return not self.misses
+
+    def curve(self, name: str, corner: str = "nominal") -> tuple[np.ndarray, np.ndarray]:
+        """A metric against the burn-time error, the worse of each error's two times.
+
+        Parameters
+        ----------
+        name : str
+            A metric name.
+        corner : str, default "nominal"
+            The corner of the other dispersed factors.
+
+        Returns
+        -------
+        burn_times, values : ndarray
+            Relative burn-time errors and the metric there (its unit).
+        """
+        values: dict[float, float] = {}
+        for case, m in zip(self.cases, self.metrics):
+            if case.corner == corner:
+                values[case.burn_time] = max(values.get(case.burn_time, 0.0), m[name])
+        errors = np.array(sorted(values))
+        return errors, np.array([values[e] for e in errors])
+
+    def to_dict(self) -> dict:
+        """The ``summary["robust"]["interval"]`` block.
+
+        Returns
+        -------
+        dict
+            ``interior``, ``burn_time`` (the ends of the interval),
+            ``worst`` (:meth:`worst` per tolerance), ``met``, ``misses``
+            and ``points``: per case its ``body``, ``burn_time``, ``time``
+            and metrics.
+        """
+        return {
+            "interior": int(self.interior),
+            "burn_time": [float(self.burn_times[0]), float(self.burn_times[-1])],
+            "worst": {name: self.worst(name) for name in self.tolerances},
+            "met": self.met,
+            "misses": [{"metric": n, "worst": v, "tolerance": t} for n, v, t in self.misses],
+            "points": [
+                {"body": c.label, "corner": c.corner, "burn_time": c.burn_time, "time": c.time, **m.to_dict()}
+                for c, m in zip(self.cases, self.metrics)
+            ],
+        }
+
+
+def _base_corner(label: str) -> str:
+    """The corner of the other dispersed factors of a label (``"D1- burn+1.5%"`` -> ``"D1-"``)."""
+    rest = " ".join(part for part in label.split(" ") if not part.startswith("burn"))
+    return rest or "nominal"
+
+
+def interval_check(
+    problem: DesignProblem, profile, points: int | None = None, progress: Progress | None = None, **options
+) -> IntervalCheck | None:
+    """Fly a profile on the truth model across the whole burn-time interval.
+
+    The design holds the tolerances at burn-time samples
+    (:func:`~spinaxis.controllers.design.problem.burn_time_samples`); this
+    flies it at ``points`` errors evenly inside ``+-level sigma`` (and at
+    the two ends), for the nominal body and for each corner of the other
+    dispersed factors, each checked at its burnout and at the end of its
+    horizon like the design's cases.
+
+    Parameters
+    ----------
+    problem : DesignProblem
+        A problem whose ``[control.robust] burn_time`` is > 0.
+    profile : OptimisationResult or array_like, shape (n, 4)
+        Control rows ``t_start, t_end, M1, M2`` (s, s, N m, N m).
+    points : int, optional
+        Errors strictly inside the interval (>= :data:`INTERVAL_POINTS`);
+        default the larger of :data:`INTERVAL_POINTS` and the number of
+        the design's burn-time intervals, so the check is at least as fine
+        as the design.
+    progress : callable, optional
+        ``progress("interval", done, total)`` after each run.
+    **options
+        Passed to :func:`spinaxis.truth.propagate_schedule`.
+
+    Returns
+    -------
+    IntervalCheck or None
+        None when the burn time is not dispersed.
+
+    Raises
+    ------
+    ModelError
+        ``points`` below :data:`INTERVAL_POINTS`.
+    """
+    robust = None if problem.settings is None else problem.settings.robust
+    if robust is None or not robust.burn_time > 0.0:
+        return None
+    bases: dict[str, object] = {}
+    for case in problem.cases:
+        if case.burn_time is not None:
+            base = _base_corner(case.corner)
+            if base not in bases or case.burn_time == 0.0:
+                bases[base] = case
+    if points is None:
+        design_errors = {case.burn_time for case in problem.cases if case.burn_time is not None}
+        points = max(INTERVAL_POINTS, len(design_errors) - 1)
+    if isinstance(points, bool) or not isinstance(points, int) or points < INTERVAL_POINTS:
+        raise ModelError(f"points: must be an integer >= {INTERVAL_POINTS}, got {points!r}")
+    half = robust.level * robust.burn_time
+    errors = np.linspace(-half, half, points + 2)
+    cases = []
+    for base, ref in bases.items():
+        for e in errors:
+            motor = ref.motor.with_burn_time((1.0 + e) / (1.0 + ref.burn_time) - 1.0)
+            label = _burn_label(float(e)) if base == "nominal" else f"{base} {_burn_label(float(e))}"
+            corner = Corner(label, ref.body, motor, float(e))
+            cases += robust_cases([corner], problem.state0, problem.disturbance, problem.duration)
+    dense = dataclasses.replace(problem, cases=tuple(cases))
+    rows = np.asarray(getattr(profile, "profile", profile), dtype=float)
+    finals = truth_final_states(dense, rows, progress=progress, stage="interval", **options)
+    metrics = terminal_metrics(dense, finals)
+    cases = [dataclasses.replace(c, corner=_base_corner(c.corner)) for c in cases]
+    return IntervalCheck(errors, points, tuple(cases), tuple(metrics), dict(problem.tolerances))
 
 
 def controlled_scenario(scenario: Scenario, result) -> Scenario:
