@@ -180,23 +180,35 @@ def test_demo_step_designs_on_the_burn(demo):
     assert "on the burn" in report.strip().splitlines()[0]
     summary = json.loads((out / "optimiser_summary.json").read_text())
     assert summary["verified"]["coning"] <= TOLERANCES["coning"]
-    names = ("optimiser_profile.csv", "optimiser_coning.png", "optimiser_burn_coning.png", "optimiser_burn_corners.png")
+    names = (
+        "optimiser_profile.csv",
+        "optimiser_coning.png",
+        "optimiser_burn_coning.png",
+        "optimiser_burn_interval.png",
+    )
     assert all((out / name).exists() for name in names)
-    # The three designs on the burning truth: the constant-mass one misses
-    # everywhere, the burn-aware one meets at the nominal burn only, the
-    # robust one at every burn-time corner.
+    # The three designs on the burning truth across +-3 sigma of a 1 % burn time: the
+    # constant-mass one misses everywhere, the burn-aware one meets at the nominal burn
+    # only, and the robust one, the best there is over the interval, misses 1e-5 rad/s too.
     burn = json.loads((out / "optimiser_burn.json").read_text())
-    worst = {name: max(m["coning"] for m in cases) for name, cases in burn["metrics"].items()}
-    nominal = {name: cases[0] for name, cases in burn["metrics"].items()}
+    nominal, worst = burn["nominal"], burn["worst"]
     assert nominal["constant-mass design"]["coning"] > 100 * TOLERANCES["coning"]
     assert nominal["constant-mass design"]["drift"] > 100 * TOLERANCES["drift"]
     assert nominal["burn-aware design"]["coning"] <= TOLERANCES["coning"]
-    assert worst["burn-aware design"] > 10 * TOLERANCES["coning"]
-    assert worst["robust design"] <= TOLERANCES["coning"]
-    assert max(m["drift"] for m in burn["metrics"]["robust design"]) <= TOLERANCES["drift"]
+    assert worst["burn-aware design"]["coning"] > 100 * TOLERANCES["coning"]
+    assert TOLERANCES["coning"] < worst["robust design"]["coning"] < worst["burn-aware design"]["coning"]
+    assert burn["met"] == {name: False for name in burn["designs"]}
+    assert burn["robust"]["failures"][0]["tolerance"] == "coning"
     assert burn["effort"]["robust design"] > burn["effort"]["burn-aware design"]
-    assert "misses" in report and "meets" in report
-    assert len(burn["labels"]) == len(burn["metrics"]["robust design"])
+    # The curves: every design over the same errors, at least 25 inside the interval.
+    curves = burn["curves"]
+    errors = curves["robust design"]["burn_time"]
+    assert len(errors) >= 27 and errors[0] == pytest.approx(-0.03) and errors[-1] == pytest.approx(0.03)
+    for name in burn["designs"]:
+        assert curves[name]["burn_time"] == errors
+        assert max(curves[name]["coning"]) <= worst[name]["coning"]
+    assert max(curves["burn-aware design"]["coning"]) == worst["burn-aware design"]["coning"]
+    assert report.count("misses the tolerances") == 3 and "cannot meet coning 1e-05" in report
 
 
 # -- settings and refusals -------------------------------------------------------

@@ -85,6 +85,28 @@ def test_corners_figure_has_units_and_data_bounded_log_axes():
     assert 4e-4 / 2 <= low <= 4e-4 and 2e-2 <= high <= 2e-2 * 2
 
 
+def test_interval_figure_draws_a_curve_per_design_and_the_tolerance():
+    errors = np.linspace(-0.03, 0.03, 7)
+    curves = {
+        "burn-aware design": {
+            "burn_time": errors,
+            "coning": 2e-3 * np.abs(np.cos(40 * errors)),
+            "drift": 0.04 + 0 * errors,
+        },
+        "robust design": {"burn_time": errors, "coning": 1e-3 + 0 * errors, "drift": 9e-4 + 0 * errors},
+    }
+    fig = plots.make_interval_figure(curves, {"coning": 1e-5, "drift": 1e-3})
+    coning, drift = fig.axes
+    assert coning.get_ylabel() == "coning (rad/s)" and drift.get_ylabel() == "drift (m/s)"
+    assert drift.get_xlabel() == "burn-time error (% of the nominal burn time)"
+    for ax in (coning, drift):
+        lines = {line.get_label(): line for line in ax.get_lines()}
+        assert set(lines) == {"burn-aware design", "robust design", "tolerance"}
+        np.testing.assert_allclose(lines["robust design"].get_xdata(), 100 * errors)
+    low, high = coning.get_ylim()  # from the tolerance to the largest value
+    assert 1e-5 / 2 <= low <= 1e-5 and 2e-3 <= high <= 2e-3 * 2
+
+
 def test_trade_figure_has_units_and_log_axes_over_the_data():
     from spinaxis.controllers.design.robustness import TradePoint
 

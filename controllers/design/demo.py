@@ -63,7 +63,7 @@ def _burn(out_dir: Path, scenario, result):
     """The burn's comparison of designs, its figures and its JSON."""
     from spinaxis.jsonio import write_json
 
-    from .plots import burn_figure, corners_figure
+    from .plots import burn_figure, interval_figure
     from .robustness import burn_comparison
 
     comparison = burn_comparison(scenario, result)
@@ -75,19 +75,14 @@ def _burn(out_dir: Path, scenario, result):
             comparison.tolerances.get("coning"),
             comparison.tail_off,
         ),
-        "burn_corners": corners_figure(
-            comparison.labels,
-            {name: [m.to_dict() for m in values] for name, values in comparison.metrics.items()},
-            shown,
-            out_dir / "optimiser_burn_corners.png",
-        ),
+        "burn_interval": interval_figure(comparison.curves(), shown, out_dir / "optimiser_burn_interval.png"),
         "burn_summary": str(write_json(out_dir / "optimiser_burn.json", comparison.to_dict())),
     }
     return comparison, files
 
 
 def format_burn(comparison) -> str:
-    """The burn lines of the demo report: each design on the burning truth.
+    """The burn lines of the demo report: each design on the burning truth, across the burn-time interval.
 
     Parameters
     ----------
@@ -96,25 +91,35 @@ def format_burn(comparison) -> str:
     Returns
     -------
     str
-        One line per design (nominal burn, then the worst burn-time corner)
-        and the effort robustness costs.
+        One line per design (nominal burn, then the worst case over the
+        interval and whether it meets the requested tolerances), the
+        tolerances the robust design reaches at best, and its effort
+        against the burn-aware design's.
     """
     tol = comparison.tolerances
     lines = [
-        "on the burning truth model (coning rad/s, drift m/s; nominal burn | worst of the burn-time corners at "
+        "on the burning truth model (coning rad/s, drift m/s; nominal burn | worst over the burn-time interval "
         f"+-{comparison.level:g} sigma of {comparison.dispersion:.0%}):"
     ]
-    for name in comparison.metrics:
-        nominal = (comparison.worst(name, "coning", 1), comparison.worst(name, "drift", 1))
+    for name in comparison.designs:
+        nominal = comparison.nominal[name]
         worst = (comparison.worst(name, "coning"), comparison.worst(name, "drift"))
-        met = worst[0] <= tol.get("coning", float("inf")) and worst[1] <= tol.get("drift", float("inf"))
         lines.append(
-            f"  {name:<22} {nominal[0]:.2e} {nominal[1]:.2e} | {worst[0]:.2e} {worst[1]:.2e}"
-            f"  {'meets' if met else 'misses'} the tolerances"
+            f"  {name:<22} {nominal.coning:.2e} {nominal.drift:.2e} | {worst[0]:.2e} {worst[1]:.2e}"
+            f"  {'meets' if comparison.met(name) else 'misses'} the tolerances"
+        )
+    point = comparison.robust
+    relaxed = {k: v for k, v in point.tolerances.items() if v != tol.get(k)}
+    if relaxed:
+        lines.append(
+            "  the robust design cannot meet "
+            + ", ".join(f"{k} {tol[k]:g}" for k in relaxed)
+            + " over the interval within max_torque; it is designed to "
+            + ", ".join(f"{k} {v:.3g}" for k, v in relaxed.items())
         )
     effort = comparison.effort
     lines.append(
-        f"  robustness costs {effort['robust design'] / effort['burn-aware design']:.1f}x the effort of the "
+        f"  the robust design takes {effort['robust design'] / effort['burn-aware design']:.1f}x the effort of the "
         "burn-aware design"
     )
     return "\n".join(lines)

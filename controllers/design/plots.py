@@ -27,6 +27,8 @@ __all__ = [
     "make_burn_figure",
     "burn_figure",
     "corners_figure",
+    "make_interval_figure",
+    "interval_figure",
     "draw_torque_profile",
     "draw_coning",
     "draw_transverse_velocity",
@@ -240,12 +242,75 @@ def make_corners_figure(labels, designs, tolerances) -> Figure:
     return fig
 
 
+#: Line styles of :func:`make_interval_figure`, in the order the designs are given.
+_INTERVAL_STYLES = ({"color": "tab:gray"}, {"color": "tab:orange"}, {"color": "tab:blue"}, {"color": "tab:green"})
+
+
+def make_interval_figure(curves, tolerances) -> Figure:
+    """Terminal metrics of several designs against the burn-time error, across the interval.
+
+    Parameters
+    ----------
+    curves : dict
+        ``{design name: {"burn_time": [...], metric: [...]}}``: relative
+        burn-time errors and, at each, the truth-model metric (the worse of
+        its burnout and the end of its horizon), for example
+        :meth:`~spinaxis.controllers.design.verification.IntervalCheck.curve`.
+    tolerances : dict
+        ``{metric: tolerance}``; one panel per metric (its unit,
+        :data:`spinaxis.quantities.METRIC_UNITS`), the tolerance drawn.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Log y axes over the decades the curves reach; the x axis is the
+        burn-time error in percent of the nominal burn time.
+    """
+    names = list(tolerances)
+    fig = Figure(figsize=(8.0, 2.8 * len(names) + 0.6))
+    FigureCanvasAgg(fig)
+    axes = np.atleast_1d(fig.subplots(len(names), 1, sharex=True))
+    for ax, name in zip(axes, names):
+        drawn = []
+        for k, (design, curve) in enumerate(curves.items()):
+            errors = 100.0 * np.asarray(curve["burn_time"], dtype=float)
+            values = _positive(curve[name])
+            ax.semilogy(errors, values, ".-", label=design, **_INTERVAL_STYLES[k % len(_INTERVAL_STYLES)])
+            drawn.append(values)
+        ax.axhline(tolerances[name], color="tab:red", linestyle=":", label="tolerance")
+        _log_limits(ax, drawn, tolerances[name])
+        ax.set_ylabel(f"{name} ({METRIC_UNITS[name]})")
+        ax.legend(fontsize="small")
+    axes[-1].set_xlabel("burn-time error (% of the nominal burn time)")
+    axes[0].set_title("truth-model terminal metrics across the burn-time interval")
+    fig.tight_layout()
+    return fig
+
+
+def interval_figure(curves, tolerances, path) -> str:
+    """:func:`make_interval_figure` written as a PNG file.
+
+    Parameters
+    ----------
+    curves, tolerances
+        As :func:`make_interval_figure`.
+    path : str or path-like
+        PNG file to write.
+
+    Returns
+    -------
+    str
+        The path written.
+    """
+    return _save(make_interval_figure(curves, tolerances), path)
+
+
 def _trade_panel(ax, percent, points, name, ylabel) -> None:
     """One metric of the trade study against the dispersion: met (filled) and relaxed (open) designs."""
     values = _positive([np.nan if getattr(p, name) is None else getattr(p, name) for p in points])
     met = np.array([p.met for p in points])
     ax.plot(percent, values, color="tab:blue", linewidth=0.8)
-    ax.plot(percent[met], values[met], "o", color="tab:blue", label="tolerances met at every case")
+    ax.plot(percent[met], values[met], "o", color="tab:blue", label="tolerances met over the interval")
     ax.plot(percent[~met], values[~met], "o", mfc="none", color="tab:red", label="best achievable (relaxed)")
     requested = [p.requested.get(name) for p in points if p.requested.get(name) is not None]
     tolerance = requested[0] if requested else None
@@ -294,7 +359,7 @@ def make_trade_figure(points) -> Figure:
         axes[2].set_xlim(percent.min() / _LOG_MARGIN, percent.max() * _LOG_MARGIN)
     axes[2].set_xlabel("burn-time dispersion, relative 1-sigma (%)")
     level = points[0].level if points else 3.0
-    axes[0].set_title(f"robust design at the +-{level:g} sigma burn-time corners (truth model)")
+    axes[0].set_title(f"robust design, worst case over +-{level:g} sigma of burn time (truth model)")
     fig.tight_layout()
     return fig
 

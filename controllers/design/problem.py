@@ -94,7 +94,7 @@ class Case:
 
     A plain design has one case (the nominal body at ``t = duration``); a
     robust one adds a case per corner of the dispersion box, and a
-    burn-time corner adds one at its own burnout (:func:`robust_cases`).
+    burn-time sample adds one at its own burnout (:func:`robust_cases`).
 
     Parameters
     ----------

@@ -60,6 +60,7 @@ __all__ = [
     "TradePoint",
     "burn_comparison",
     "burn_time_trade",
+    "evaluate_nominal",
 ]
 
 #: Relative 1-sigma burn-time dispersions of the default trade study.
@@ -322,58 +323,97 @@ def _relaxed(tolerances: dict, exc: OptimisationError, margin: float) -> dict | 
 
 @dataclass(frozen=True)
 class BurnComparison:
-    """Three designs of one burn, each flown on the burning truth model.
+    """Three designs of one burn, each flown on the burning truth model across the burn-time interval.
 
     Attributes
     ----------
-    labels : tuple of str
-        The cases: the nominal burn, then the burn-time corners (each at its
-        burnout and, for the early one, at the end of the run).
-    metrics : dict
-        ``{design: [TerminalMetrics per case]}`` for ``"constant-mass
-        design"`` (designed on :func:`spinaxis.propulsion.constant_mass` of
-        the scenario), ``"burn-aware design"`` (the nominal design on the
-        burn) and ``"robust design"`` (the burn-time corners in the
-        problem).
+    designs : tuple of str
+        ``"constant-mass design"`` (designed on
+        :func:`spinaxis.propulsion.constant_mass` of the scenario),
+        ``"burn-aware design"`` (the nominal design on the burn) and
+        ``"robust design"`` (the best robust design of the burn-time
+        interval, :func:`burn_time_trade` at one dispersion).
+    nominal : dict
+        ``{design: TerminalMetrics}`` at the nominal burn.
+    intervals : dict
+        ``{design: IntervalCheck}`` across ``+-level`` sigma of burn time
+        (:func:`~spinaxis.controllers.design.verification.interval_check`).
+    worst_metrics : dict
+        ``{design: TerminalMetrics}``: the largest value of each metric over
+        the interval (for the robust design, over its samples too).
     runs : dict
         ``{label: Trajectory}`` of the nominal burn on the truth model:
         uncontrolled and each design.
     tolerances : dict
-        ``{metric: tolerance}`` of the problem.
+        ``{metric: tolerance}`` requested.
+    robust : TradePoint
+        The robust design's point: its relaxed tolerances and failures.
     dispersion, level : float
-        The burn-time dispersion (relative 1-sigma) and the corners' level.
+        The burn-time dispersion (relative 1-sigma) and the interval's level.
     effort : dict
         ``{design: cost}`` in the problem's cost unit.
     tail_off : tuple of 2 float
         Start and end of the nominal tail-off, s.
     """
 
-    labels: tuple
-    metrics: dict
+    designs: tuple
+    nominal: dict
+    intervals: dict
+    worst_metrics: dict
     runs: dict
     tolerances: dict
+    robust: TradePoint
     dispersion: float
     level: float
     effort: dict
     tail_off: tuple
 
-    def worst(self, design: str, name: str, cases=None) -> float:
-        """Largest value of metric ``name`` of a design over the cases (or the first ``cases``).
+    def worst(self, design: str, name: str) -> float:
+        """Largest value of metric ``name`` of a design over the burn-time interval.
 
         Parameters
         ----------
         design : str
-            A key of :attr:`metrics`.
+            One of :attr:`designs`.
         name : str
             A metric name (``"coning"``, ``"drift"``...).
-        cases : int, optional
-            Only the first ``cases`` cases (1: the nominal burn).
 
         Returns
         -------
         float
         """
-        return max(m[name] for m in self.metrics[design][:cases])
+        return float(self.worst_metrics[design][name])
+
+    def met(self, design: str) -> bool:
+        """Whether a design meets the requested coning and drift tolerances over the whole interval.
+
+        Parameters
+        ----------
+        design : str
+            One of :attr:`designs`.
+
+        Returns
+        -------
+        bool
+        """
+        return all(self.worst(design, k) <= self.tolerances[k] for k in ("coning", "drift") if k in self.tolerances)
+
+    def curves(self) -> dict:
+        """Coning and drift of each design against the burn-time error (the interval figure's data).
+
+        Returns
+        -------
+        dict
+            ``{design: {"burn_time": [...], "coning": [...], "drift": [...]}}``:
+            relative errors and the worse value of each error's burnout and
+            end of horizon, rad/s and m/s (:meth:`IntervalCheck.curve`).
+        """
+        out = {}
+        for design, check in self.intervals.items():
+            errors, coning = check.curve("coning")
+            _, drift = check.curve("drift")
+            out[design] = {"burn_time": errors.tolist(), "coning": coning.tolist(), "drift": drift.tolist()}
+        return out
 
     def to_dict(self) -> dict[str, Any]:
         """Plain values (no trajectories).
@@ -381,13 +421,19 @@ class BurnComparison:
         Returns
         -------
         dict
-            ``labels``, ``metrics`` (lists of metric dicts), ``tolerances``,
+            ``designs``, ``nominal`` and ``worst`` (metric dicts per design),
+            ``met`` (per design), ``curves`` (:meth:`curves`),
+            ``tolerances``, ``robust`` (:meth:`TradePoint.to_dict`),
             ``dispersion``, ``level``, ``effort`` and ``tail_off``.
         """
         return {
-            "labels": list(self.labels),
-            "metrics": {k: [m.to_dict() for m in v] for k, v in self.metrics.items()},
+            "designs": list(self.designs),
+            "nominal": {k: v.to_dict() for k, v in self.nominal.items()},
+            "worst": {k: v.to_dict() for k, v in self.worst_metrics.items()},
+            "met": {k: self.met(k) for k in self.designs},
+            "curves": self.curves(),
             "tolerances": dict(self.tolerances),
+            "robust": self.robust.to_dict(),
             "dispersion": self.dispersion,
             "level": self.level,
             "effort": dict(self.effort),
@@ -396,9 +442,19 @@ class BurnComparison:
 
 
 def burn_comparison(
-    scenario: Scenario, nominal: OptimisationResult | None = None, *, dispersion: float = 0.01, level: float = 3.0
+    scenario: Scenario,
+    nominal: OptimisationResult | None = None,
+    *,
+    dispersion: float = 0.01,
+    level: float = 3.0,
+    point: TradePoint | None = None,
 ) -> BurnComparison:
     """What the burn changes for a design: constant-mass, burn-aware and robust designs on the burning truth.
+
+    Every design is flown on the truth model across ``+-level`` sigma of
+    burn time (:func:`~spinaxis.controllers.design.verification.interval_check`);
+    the robust one is the best robust design of that interval
+    (:func:`burn_time_trade`, its tolerances relaxed where they cannot be met).
 
     Parameters
     ----------
@@ -407,9 +463,12 @@ def burn_comparison(
     nominal : OptimisationResult, optional
         Its burn-aware design, when already computed.
     dispersion : float, default 0.01
-        Relative 1-sigma burn-time dispersion of the corners.
+        Relative 1-sigma burn-time dispersion.
     level : float, default 3.0
-        Sigma level of the corners.
+        Sigma level of the interval.
+    point : TradePoint, optional
+        The robust design's point (:func:`burn_time_trade` of ``scenario``
+        at ``dispersion`` and ``level``), when already computed.
 
     Returns
     -------
@@ -418,35 +477,78 @@ def burn_comparison(
     Raises
     ------
     ScenarioError
-        Without ``[propulsion]``.
+        Without ``[propulsion]``, or a ``point`` of another dispersion or
+        level (``control.robust.burn_time``).
+    OptimisationError
+        No robust design was found.
     """
     from spinaxis.propulsion import constant_mass
     from spinaxis.simulate import simulate
 
-    from .verification import compare_trajectories, controlled_scenario, evaluate_profile
+    from .verification import compare_trajectories, controlled_scenario, interval_check
 
     if scenario.propulsion is None:
         raise ScenarioError("propulsion", "comparing designs on a burn needs a burn: the scenario has no [propulsion]")
-    robust_settings = {"burn_time": float(dispersion), "level": float(level)}
+    if point is None:
+        point = burn_time_trade(scenario, (dispersion,), level=level)[0]
+    elif (point.dispersion, point.level) != (float(dispersion), float(level)):
+        raise ScenarioError(
+            "control.robust.burn_time",
+            f"the robust point is at {point.dispersion!r} ({point.level!r} sigma), "
+            f"not {dispersion!r} ({level!r} sigma)",
+        )
+    if point.result is None:
+        raise OptimisationError(
+            "no robust design of the burn-time interval: " + "; ".join(f.message for f in point.failures)
+        )
+    robust = point.result
     designs = {
         "constant-mass design": optimise(constant_mass(scenario)),
         "burn-aware design": nominal if nominal is not None else optimise(scenario),
-        "robust design": optimise(scenario, robust=robust_settings),
+        "robust design": robust,
     }
-    problem = design_problem(scenario, robust=robust_settings)
-    metrics = {name: evaluate_profile(problem, result.profile) for name, result in designs.items()}
+    intervals = {name: interval_check(robust.problem, result.profile) for name, result in designs.items()}
+    intervals["robust design"] = robust.interval
+    at_nominal = evaluate_nominal(scenario, designs)
+    worst = {name: check.worst_metrics for name, check in intervals.items()}
+    worst["robust design"] = robust.worst_verified
     _, uncontrolled = compare_trajectories(scenario, designs["burn-aware design"])
     runs = {"uncontrolled": uncontrolled}
     for name, result in designs.items():
         runs[name] = simulate(controlled_scenario(scenario, result), model="numeric")
     times = scenario.propulsion.times
+    problem = design_problem(scenario)
     return BurnComparison(
-        labels=tuple(problem.labels),
-        metrics=metrics,
+        designs=tuple(designs),
+        nominal=at_nominal,
+        intervals=intervals,
+        worst_metrics=worst,
         runs=runs,
         tolerances=dict(problem.tolerances),
+        robust=point,
         dispersion=float(dispersion),
         level=float(level),
         effort={name: float(result.cost) for name, result in designs.items()},
         tail_off=(float(times[-2]), float(times[-1])),
     )
+
+
+def evaluate_nominal(scenario: Scenario, designs: dict) -> dict:
+    """Truth-model terminal metrics of each design at the nominal burn.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A scenario with ``[propulsion]``.
+    designs : dict
+        ``{name: OptimisationResult}``.
+
+    Returns
+    -------
+    dict
+        ``{name: TerminalMetrics}``.
+    """
+    from .verification import evaluate_profile
+
+    problem = design_problem(scenario)
+    return {name: evaluate_profile(problem, result.profile)[0] for name, result in designs.items()}
