@@ -686,7 +686,7 @@ def _validity(scenario: Scenario, result: OptimisationResult):
     """The small-angle estimate of the designed run (nominal body), with its warning."""
     import warnings
 
-    from spinaxis import validity
+    from spinaxis import guard, validity
     from spinaxis.errors import ValidityWarning
     from spinaxis.simulate import simulate, validity_grid
 
@@ -695,6 +695,13 @@ def _validity(scenario: Scenario, result: OptimisationResult):
     flown = controlled_scenario(scenario, result)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ValidityWarning)
-        estimate = simulate(flown, model="analytic", t=validity_grid(flown)).validity
+        run = simulate(flown, model="analytic", t=validity_grid(flown))  # refuses a diverging series
+    estimate = run.validity
     validity.warn(estimate, stacklevel=3)
+    # The burn predictor's truncation estimate is not in the trajectory estimate: flag it too.
+    flag = guard.truncation_message(float(run.meta.get("truncation", 0.0)), estimate.threshold)
+    if flag is not None:
+        warnings.warn(
+            ValidityWarning(f"the designed run: {flag}; check with --model numeric", ("series",)), stacklevel=3
+        )
     return estimate

@@ -158,10 +158,11 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from . import backend as bk
+from . import guard
 from .divdiff import ExpBasis
 from .errors import ModelError
 from .model import time_tolerance
-from .quantities import STATE_NAMES, States
+from .quantities import States
 
 __all__ = [
     "nutation_frequency",
@@ -340,7 +341,7 @@ def _inertial_terms(c, scale, k):
     ]
 
 
-def propagate(state0, body, load, t, *, second_order=False, t_max=None, positions=True):
+def propagate(state0, body, load, t, *, second_order=False, t_max=None, positions=True, check=True):
     r"""Closed-form state at time ``t`` after a constant-load segment.
 
     Parameters
@@ -370,6 +371,12 @@ def propagate(state0, body, load, t, *, second_order=False, t_max=None, position
         None for ``x1, x2, x3``; the initial positions may then be None too.
         About a third cheaper, for callers that need only rates, angles and
         velocities (the terminal metrics).
+    check : bool, optional
+        Apply the closed forms' rule to a numpy result (:func:`spinaxis.guard.closed_form`):
+        refuse a non-finite result and, with an axial torque, a burn
+        predictor whose adiabatic series diverges (:data:`SERIES_LIMIT`),
+        and flag its truncation estimate above the validity threshold.
+        False skips the rule for speed; the caller then owns the check.
 
     Returns
     -------
@@ -381,8 +388,8 @@ def propagate(state0, body, load, t, *, second_order=False, t_max=None, position
     ------
     ModelError
         A numpy result that is not finite (a non-finite input, or an
-        unstable spin that overflowed), or ``second_order`` with CasADi
-        inputs.
+        unstable spin that overflowed), a diverging series (naming
+        ``initial.rates[2]``), or ``second_order`` with CasADi inputs.
 
     Notes
     -----
@@ -419,8 +426,9 @@ def propagate(state0, body, load, t, *, second_order=False, t_max=None, position
             raise ModelError("with an axial torque, propagate takes numbers and one time axis; use final_state")
         flat = np.atleast_1d(times)
         horizon = float(np.max(flat)) if flat.size and np.max(flat) > 0 else 1.0
-        out, _truncation = adiabatic.propagate_schedule(state, body, [(0.0, horizon, load)], flat)
-        out = _checked(out)
+        out, truncation = adiabatic.propagate_schedule(state, body, [(0.0, horizon, load)], flat)
+        if check:
+            out = guard.closed_form(out, truncation=truncation, spin=state[2], stacklevel=2)
         return States(*(v[0] if times.ndim == 0 and v is not None else v for v in out))
     if not bk.any_casadi(*state, *body, *load, t):
         chunked = _chunked(
@@ -431,9 +439,8 @@ def propagate(state0, body, load, t, *, second_order=False, t_max=None, position
             t,
             time_axis=second_order,
         )
-        if chunked is not None:
-            return _checked(chunked)
-        return _checked(_propagate(state, body, load, t, second_order, t_max, positions, {}))
+        out = chunked if chunked is not None else _propagate(state, body, load, t, second_order, t_max, positions, {})
+        return _checked(out) if check else States(*out)
     return States(*_propagate(state, body, load, t, second_order, t_max, positions, {}))
 
 
@@ -703,7 +710,18 @@ def _no_second_order(second_order):
 
 
 def propagate_schedule(
-    state0, body, schedule, t, *, second_order=False, warn=True, burn=None, subdivide=1, report=None, positions=True
+    state0,
+    body,
+    schedule,
+    t,
+    *,
+    second_order=False,
+    warn=True,
+    burn=None,
+    subdivide=1,
+    report=None,
+    positions=True,
+    check=True,
 ):
     """Closed-form trajectory under piecewise-constant loads.
 
@@ -741,6 +759,14 @@ def propagate_schedule(
         If False, skip the displacements and return None for them (see
         :func:`propagate`); the constant-coefficient closed form only (the
         burn predictor always gives them).
+    check : bool, optional
+        Apply the closed forms' rule (:func:`spinaxis.guard.closed_form`):
+        refuse a non-finite result or a diverging series
+        (:data:`SERIES_LIMIT`), and flag a truncation estimate above the
+        validity threshold.  The small-angle terms along the trajectory are
+        flagged by :func:`spinaxis.simulate.simulate`
+        (:func:`spinaxis.validity.estimate`), not here.  False skips the
+        rule for speed; the caller then owns the check.
 
     Returns
     -------
@@ -751,8 +777,9 @@ def propagate_schedule(
     Raises
     ------
     ModelError
-        A gap in the schedule, times outside it, or a result that overflowed
-        (an unstable spin integrated for too long).
+        A gap in the schedule, times outside it, a diverging series (naming
+        ``initial.rates[2]``) or a result that overflowed (an unstable spin
+        integrated for too long).
     """
     _check_numeric_schedule(schedule)
     t = np.asarray(t, dtype=float)
@@ -779,17 +806,11 @@ def propagate_schedule(
 
         _no_second_order(second_order)
         states, truncation = adiabatic.propagate_schedule(state0, body, schedule, t, burn=burn, subdivide=subdivide)
-        worst = float(np.max(truncation))
-        if not worst < SERIES_LIMIT:
-            spin = float(np.min(np.abs(state0[2])))
-            raise ModelError(
-                f"the burning closed form does not hold here: its adiabatic series diverges (last term {worst:.3g} "
-                f"times the first) because the nutation is too slow for the burn's changes (spin "
-                f"r = {spin:.3g} rad/s, initial.rates[2]); use the numeric model (--model numeric)"
-            )
         if report is not None:
-            report.update(intervals=int(subdivide), truncation=worst)
-        return _checked(states)
+            report.update(intervals=int(subdivide), truncation=float(np.max(truncation)))
+        if not check:
+            return States(*states)
+        return guard.closed_form(states, truncation=truncation, spin=state0[2], stacklevel=2)
     if report is not None:
         report.update(intervals=len(schedule), truncation=0.0)
     param_shape = np.broadcast_shapes(
@@ -799,42 +820,43 @@ def propagate_schedule(
     if len(schedule) == 1:
         # One segment: no selection or copy into the output arrays.
         tau = (t - schedule[0][0]).reshape((-1,) + (1,) * len(param_shape))
-        vals = propagate(state, body, schedule[0][2], tau, second_order=second_order, positions=positions)
-        return _checked(None if v is None else np.broadcast_to(v, t.shape + param_shape) for v in vals)
+        vals = propagate(state, body, schedule[0][2], tau, second_order=second_order, positions=positions, check=check)
+        out = [None if v is None else np.broadcast_to(v, t.shape + param_shape) for v in vals]
+        return _checked(out) if check else States(*out)
     out = [np.empty(t.shape + param_shape) if positions or i < 9 else None for i in range(12)]
     for k, (t0, t1, load) in enumerate(schedule):
         last = k == len(schedule) - 1
         sel = (t >= t0) & ((t < t1) | last) if k > 0 else (t < t1) | last
         if np.any(sel):
             tau = (t[sel] - t0).reshape((-1,) + (1,) * len(param_shape))
-            vals = propagate(state, body, load, tau, second_order=second_order, positions=positions)
+            vals = propagate(state, body, load, tau, second_order=second_order, positions=positions, check=check)
             for i in range(12 if positions else 9):
                 out[i][sel] = np.broadcast_to(vals[i], (int(sel.sum()),) + param_shape)
         if not last:
-            end = propagate(state, body, load, t1 - t0, second_order=second_order, positions=positions)
+            end = propagate(state, body, load, t1 - t0, second_order=second_order, positions=positions, check=check)
             state = tuple(None if x is None else np.asarray(x) for x in end)
-    return _checked(out)
+    return _checked(out) if check else States(*out)
 
 
 def _checked(arrays):
-    """The 12 outputs (None allowed), refused if any holds an inf or NaN:
-    never return that silently.  A non-finite input, or an unstable spin
-    integrated for so long that it overflows, is the cause."""
-    arrays = States(*arrays)
-    for name, arr in zip(STATE_NAMES, arrays):
-        if arr is None:
-            continue
-        if not np.isfinite(np.sum(arr)):  # one reduction; the sum of finite values stays finite here
-            if not np.all(np.isfinite(arr)):
-                raise ModelError(
-                    f"the closed form overflowed in {name}: an input is not finite, or the spin is unstable "
-                    "and the horizon too long for a small-angle solution"
-                )
-    return arrays
+    """The 12 outputs (None allowed), refused if any holds an inf or NaN
+    (:func:`spinaxis.guard.finite`): never return that silently."""
+    return guard.finite(arrays)
 
 
 def final_state(
-    state0, body, schedule, *, second_order=False, t_max=None, positions=True, check=True, burn=None, subdivide=1
+    state0,
+    body,
+    schedule,
+    *,
+    second_order=False,
+    t_max=None,
+    positions=True,
+    check=True,
+    burn=None,
+    subdivide=1,
+    report=None,
+    threshold=None,
 ):
     """State at the end of a schedule, for numpy arrays or CasADi symbols.
 
@@ -860,9 +882,19 @@ def final_state(
         If False, skip the displacements and return None for them (see
         :func:`propagate`).
     check : bool, optional
-        Raise :class:`~spinaxis.errors.ModelError` on a non-finite result
-        (numpy).  False returns it as is, for a caller that reports the
-        offending cases itself (the Monte Carlo names them).
+        Apply the closed forms' rule (:func:`spinaxis.guard.closed_form`) to
+        a numpy result: refuse a non-finite result, or a burn predictor whose
+        adiabatic series diverges (:data:`SERIES_LIMIT`, naming
+        ``initial.rates[2]``), with a :class:`~spinaxis.errors.ModelError`;
+        flag with a :class:`~spinaxis.errors.ValidityWarning` a truncation
+        estimate or an endpoint bound of the small-angle terms
+        (:func:`spinaxis.validity.endpoint_bound`, from the two ends of the
+        run) above ``threshold``.  False returns the result as is, for a
+        caller that must skip the rule for speed and checks its cases itself
+        (the Monte Carlo names non-finite cases and screens the others,
+        :mod:`spinaxis.montecarlo.screen`).  With CasADi symbols and a burn,
+        the affine map behind the expression is checked (refusal only);
+        without a burn nothing symbolic is checked.
     burn : spinaxis.propulsion.Burn, optional
         A solid motor burning on the body, as for :func:`propagate_schedule`;
         its fields may be arrays over cases.  With a burn (or ``M3 != 0``)
@@ -871,11 +903,23 @@ def final_state(
         times must be numbers.
     subdivide : int, optional
         Intervals per thrust-table segment of the burn predictor.
+    report : dict, optional
+        If given, receives ``"truncation"``: the burn predictor's truncation
+        estimate per case (0 for the constant-coefficient closed form), also
+        with ``check=False``.
+    threshold : float, optional
+        Flag threshold of the check, a fraction (default
+        :data:`spinaxis.validity.THRESHOLD`).
 
     Returns
     -------
     States
         The state at the end of the last segment.
+
+    Raises
+    ------
+    ModelError
+        With ``check``: a non-finite result, or a diverging series.
     """
     state0 = tuple(state0)
     if _changing(schedule, burn):
@@ -884,12 +928,26 @@ def final_state(
         _no_second_order(second_order)
         if bk.any_casadi(*state0, *(x for _, _, load in schedule for x in load)):
             return adiabatic.affine_final_state(
-                state0, body, schedule, burn=burn, positions=positions, subdivide=subdivide
+                state0, body, schedule, burn=burn, positions=positions, subdivide=subdivide, check=check
             )
-        out, _truncation = adiabatic.final_state(
-            state0, body, schedule, burn=burn, positions=positions, subdivide=subdivide
+        out, truncation = adiabatic.final_state(
+            state0, body, schedule, burn=burn, positions=positions, subdivide=subdivide, check=False
         )
-        return _checked(out) if check else out
+        if report is not None:
+            report["truncation"] = truncation
+        if not check:
+            return out
+        return guard.closed_form(
+            out,
+            truncation=truncation,
+            start=state0,
+            body=body,
+            duration=schedule[-1][1] - schedule[0][0],
+            threshold=threshold,
+            stacklevel=2,
+        )
+    if report is not None:
+        report["truncation"] = 0.0
     if not positions:
         state0 = (*state0[:9], 0.0, 0.0, 0.0)
     durations = [t1 - t0 for t0, t1, _ in schedule]
@@ -906,5 +964,14 @@ def final_state(
     if numeric:
         chunked = _chunked(chain, state0, body, [load for _, _, load in schedule], 0.0)
         out = chunked if chunked is not None else chain(state0, body, [load for _, _, load in schedule], None)
-        return _checked(out) if check else States(*out)
+        if not check:
+            return States(*out)
+        return guard.closed_form(
+            out,
+            start=state0,
+            body=body,
+            duration=sum(durations),
+            threshold=threshold,
+            stacklevel=2,
+        )
     return States(*chain(state0, body, [load for _, _, load in schedule], None))

@@ -71,9 +71,12 @@ case; an unstable spin gives an infinite estimate.  Nothing refines the
 intervals automatically (``subdivide`` cuts each thrust-table segment into
 equal parts).  :func:`spinaxis.analytic.propagate_schedule` refuses a
 result whose estimate reaches :data:`spinaxis.analytic.SERIES_LIMIT` with a
-:class:`~spinaxis.errors.ModelError` that points to the numeric model;
-:func:`spinaxis.analytic.final_state` returns the final state without
-looking at the estimate.
+:class:`~spinaxis.errors.ModelError` that points to the numeric model, and
+so do :func:`spinaxis.analytic.final_state`,
+:func:`~spinaxis.burn.kernels.final_state`,
+:func:`~spinaxis.burn.kernels.affine_map` and
+:func:`~spinaxis.burn.kernels.affine_final_state` (one rule,
+:func:`spinaxis.guard.closed_form`; ``check=False`` skips it for speed).
 """
 
 from __future__ import annotations

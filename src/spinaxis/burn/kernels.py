@@ -15,15 +15,19 @@ linear in the transverse state and loads for a given spin history
 The kernels run inside one ``np.errstate`` (:data:`QUIET`), as
 :func:`~spinaxis.burn.forced.coefficients` does for stage one: a phase rate
 that vanishes, an unstable spin or a growth that overflows gives an infinite
-truncation estimate or a non-finite state, which the callers refuse
-(:func:`spinaxis.analytic.propagate_schedule`,
-:func:`spinaxis.analytic.final_state`), never a ``RuntimeWarning``.
+truncation estimate or a non-finite state, never a ``RuntimeWarning``.
+:func:`final_state`, :func:`affine_map` and :func:`affine_final_state`
+refuse those (``check=True``, the rule of :func:`spinaxis.guard.closed_form`),
+as :func:`spinaxis.analytic.propagate_schedule` and
+:func:`spinaxis.analytic.final_state` do; :func:`propagate_schedule` and
+:func:`propagate_interval` return them to their callers, which check them.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from .. import guard
 from ..errors import ModelError
 from ..model import time_tolerance
 from ..quantities import States
@@ -249,7 +253,18 @@ def _coasting(burn, load, a, b, schedule) -> bool:
 
 
 def final_state(
-    state0, body, schedule, *, burn=None, positions=True, subdivide=1, nodes=None, order=ORDER, estimate=True
+    state0,
+    body,
+    schedule,
+    *,
+    burn=None,
+    positions=True,
+    subdivide=1,
+    nodes=None,
+    order=ORDER,
+    estimate=True,
+    check=True,
+    threshold=None,
 ):
     """State at the end of a schedule, vectorised over cases (stage one and two).
 
@@ -278,6 +293,19 @@ def final_state(
     estimate : bool, optional
         If False, skip the truncation estimate (the returned error is zero,
         infinite where the spin is unstable).
+    check : bool, optional
+        Apply the closed forms' rule (:func:`spinaxis.guard.closed_form`):
+        refuse a diverging series (the truncation estimate at
+        :data:`spinaxis.analytic.SERIES_LIMIT`, naming ``initial.rates[2]``)
+        or a non-finite state with a :class:`~spinaxis.errors.ModelError`;
+        flag the truncation estimate or the endpoint bound of the
+        small-angle terms (:func:`spinaxis.validity.endpoint_bound`) above
+        ``threshold`` with a :class:`~spinaxis.errors.ValidityWarning`.
+        False returns both as they are, for a caller that must skip the rule
+        for speed and checks the cases itself (the Monte Carlo,
+        :mod:`spinaxis.montecarlo.screen`).
+    threshold : float, optional
+        Flag threshold of the check (default :data:`spinaxis.validity.THRESHOLD`).
 
     Returns
     -------
@@ -286,9 +314,25 @@ def final_state(
     error : ndarray
         The truncation estimate of the worst interval, per case (see
         :class:`spinaxis.burn.forced.Coefficients`).
+
+    Raises
+    ------
+    ModelError
+        With ``check``: a diverging series or a non-finite state.
     """
     with np.errstate(**QUIET):
-        return _final_state(state0, body, schedule, burn, positions, subdivide, nodes, order, estimate)
+        out, error = _final_state(state0, body, schedule, burn, positions, subdivide, nodes, order, estimate)
+    if check:
+        out = guard.closed_form(
+            out,
+            truncation=error,
+            start=state0,
+            body=body,
+            duration=schedule[-1][1] - schedule[0][0],
+            threshold=threshold,
+            stacklevel=2,
+        )
+    return out, error
 
 
 def _final_state(state0, body, schedule, burn, positions, subdivide, nodes, order, estimate):
@@ -331,7 +375,7 @@ AFFINE_STATE = (0, 1, 3, 4, 6, 7, 8, 9, 10, 11)
 AFFINE_LOAD = (0, 1, 3, 4)
 
 
-def affine_map(state0, body, schedule, slots, *, burn=None, positions=True, subdivide=1, nodes=None):
+def affine_map(state0, body, schedule, slots, *, burn=None, positions=True, subdivide=1, nodes=None, check=True):
     """The final state as an exact affine map of chosen transverse inputs.
 
     Parameters
@@ -348,6 +392,12 @@ def affine_map(state0, body, schedule, slots, *, burn=None, positions=True, subd
         segment ``j``.
     burn, positions, subdivide, nodes
         As for :func:`final_state`.
+    check : bool, optional
+        Refuse a diverging series (naming ``initial.rates[2]``) or a
+        non-finite map (:func:`spinaxis.guard.closed_form`, without the
+        validity flag: the columns are not states of a run; the spin history,
+        which decides the series, does not depend on the slots).  False
+        skips the check for speed.
 
     Returns
     -------
@@ -361,7 +411,8 @@ def affine_map(state0, body, schedule, slots, *, burn=None, positions=True, subd
     Raises
     ------
     ModelError
-        For a slot the motion is not linear in.
+        For a slot the motion is not linear in; with ``check``, a diverging
+        series or a non-finite map.
 
     Notes
     -----
@@ -388,12 +439,16 @@ def affine_map(state0, body, schedule, slots, *, burn=None, positions=True, subd
     sched = [
         (a, b, tuple(column(v, ("load", j, k)) for k, v in enumerate(load))) for j, (a, b, load) in enumerate(schedule)
     ]
-    out, _error = final_state(state, body, sched, burn=burn, positions=positions, subdivide=subdivide, nodes=nodes)
+    out, error = final_state(
+        state, body, sched, burn=burn, positions=positions, subdivide=subdivide, nodes=nodes, check=False
+    )
+    if check:
+        out = guard.closed_form(out, truncation=error, spin=state0[2], warn=False)
     values = np.stack([np.full(size, np.nan) if v is None else np.asarray(v, dtype=float) for v in out])
     return values[:, 0], values[:, 1:] - values[:, :1]
 
 
-def affine_final_state(state0, body, schedule, *, burn=None, positions=True, subdivide=1, nodes=None):
+def affine_final_state(state0, body, schedule, *, burn=None, positions=True, subdivide=1, nodes=None, check=True):
     """:func:`~spinaxis.burn.kernels.final_state` with CasADi symbols in its affine inputs.
 
     The burning motion is linear in the transverse state (``p, q, psi,
@@ -407,6 +462,9 @@ def affine_final_state(state0, body, schedule, *, burn=None, positions=True, sub
         As for :func:`final_state`; CasADi symbols are allowed in the affine
         components of ``state0`` and of each load; ``r``, ``theta``, ``M3``,
         ``f3``, the body and the times must be numbers.
+    check : bool, optional
+        Check the numeric affine map behind the expression, as
+        :func:`affine_map` does (a symbolic result cannot be checked).
 
     Returns
     -------
@@ -432,6 +490,7 @@ def affine_final_state(state0, body, schedule, *, burn=None, positions=True, sub
         positions=positions,
         subdivide=subdivide,
         nodes=nodes,
+        check=check,
     )
     if not symbols:
         return States(*(None if not positions and k >= 9 else float(base[k]) for k in range(12)))

@@ -250,8 +250,10 @@ def burn_fractions(plan: Plan, deltas: dict[str, np.ndarray]) -> np.ndarray:
         Fractions of the motion of rates, attitude and velocity
         (:data:`spinaxis.validity.QUANTITIES`), as
         :func:`spinaxis.montecarlo.screen.case_validity` gives them case by
-        case; infinite for a case whose series diverges or whose trajectory
-        overflows.
+        case, each raised to the case's truncation estimate where that
+        passes the threshold (the predictor's own error, which
+        :func:`spinaxis.guard.closed_form` flags); infinite
+        for a case whose series diverges or whose trajectory overflows.
     """
     from ..analytic import SERIES_LIMIT
     from ..model import loads_at
@@ -275,6 +277,10 @@ def burn_fractions(plan: Plan, deltas: dict[str, np.ndarray]) -> np.ndarray:
     fractions = np.stack([np.broadcast_to(np.asarray(getattr(estimate, q), dtype=float), (n,)) for q in QUANTITIES], 1)
     finite = np.all(np.isfinite(np.stack(states)), axis=(0, 1))
     bad = ~(truncation < SERIES_LIMIT) | ~finite
+    # A truncation above the threshold flags the case, as the closed forms' rule does
+    # (spinaxis.guard.closed_form): the predictor's own error, in every quantity.
+    over = (truncation > plan.validity_threshold)[:, None]
+    fractions = np.where(over, np.fmax(fractions, truncation[:, None]), fractions)
     fractions[bad] = np.inf
     return fractions
 

@@ -86,8 +86,10 @@ def _pieces(plan: Plan, deltas: dict[str, Any], n: int) -> Iterator[tuple[int, i
     for start in range(0, n, SUB_CASES):
         stop = min(n, start + SUB_CASES)
         cases = case_inputs(plan, {name: values[start:stop] for name, values in deltas.items()})
+        # check=False: the rule of spinaxis.guard is applied to the nominal case (nominal_screen), and the
+        # dispersed cases are screened and confirmed by their own estimates (spinaxis.montecarlo.screen).
         final, _ = burn.final_state(
-            cases.state0, cases.body, cases.schedule, burn=cases.burn, positions=False, **PREDICTOR
+            cases.state0, cases.body, cases.schedule, burn=cases.burn, positions=False, check=False, **PREDICTOR
         )
         yield start, stop, cases, final, end_body(cases.body, cases.burn, plan.duration)
 
@@ -119,6 +121,12 @@ def nominal_screen(plan: Plan) -> Screen:
     """The validity screen of a study: its nominal case's trajectory estimate
     and endpoint bound (:class:`spinaxis.montecarlo.screen.Screen`).
 
+    With a changing body the nominal case's series is first checked with
+    the burn predictor's own settings and truncation estimate
+    (:func:`spinaxis.guard.closed_form`, refusal only: the study counts its
+    flagged cases itself): a study whose nominal case the burning closed
+    form cannot predict is refused.
+
     Parameters
     ----------
     plan : Plan
@@ -127,8 +135,21 @@ def nominal_screen(plan: Plan) -> Screen:
     Returns
     -------
     Screen
+
+    Raises
+    ------
+    ModelError
+        The nominal case's series diverges (naming ``initial.rates[2]``) or
+        its final state is not finite.
     """
+    from .. import burn, guard
+
     _, _, cases, final, _ = next(_pieces(plan, {}, 1))
+    if plan.changing:
+        checked, truncation = burn.final_state(
+            cases.state0, cases.body, cases.schedule, burn=cases.burn, positions=False, check=False
+        )
+        guard.closed_form(checked, truncation=truncation, spin=cases.state0[2], warn=False)
     return Screen.of_nominal(plan, cases, final)
 
 

@@ -143,20 +143,31 @@ def case_validity(plan: Plan, cases: CaseInputs) -> Validity:
         Fractions of the motion of rates, attitude and velocity
         (:func:`spinaxis.validity.of_run`), ``method = "trajectory"``;
         infinite when the closed form overflows on the grid (an unstable
-        spin over a long run: certainly outside the domain).
+        spin over a long run: certainly outside the domain) or its series
+        diverges.  A burn predictor's truncation estimate above the threshold
+        (its own error, flagged by :func:`spinaxis.guard.closed_form`) raises
+        every fraction to it.
     """
-    from .. import analytic
+    from .. import analytic, guard
 
     t = validity_times(plan)
+    report: dict[str, Any] = {}
     try:
-        # The study reports unstable spins itself, once.
+        # The study reports unstable spins and flagged cases itself, once: the rule refuses only here.
         with np.errstate(over="ignore", invalid="ignore"):
             states = analytic.propagate_schedule(
-                cases.state0, cases.body, cases.schedule, t, burn=cases.burn, warn=False
+                cases.state0, cases.body, cases.schedule, t, burn=cases.burn, warn=False, check=False, report=report
             )
-    except ModelError:  # the inputs were checked: the closed form overflowed
+        truncation = float(report.get("truncation", 0.0))
+        states = guard.closed_form(states, truncation=truncation, spin=cases.state0[2], warn=False)
+    except ModelError:  # the inputs were checked: the closed form overflowed or its series diverges
         return Validity(math.inf, math.inf, math.inf, threshold=plan.validity_threshold)
-    return of_run(t, states, cases.body, cases.schedule, burn=cases.burn, threshold=plan.validity_threshold)
+    run = of_run(t, states, cases.body, cases.schedule, burn=cases.burn, threshold=plan.validity_threshold)
+    if not truncation > plan.validity_threshold:
+        return run
+    return Validity(
+        *(np.fmax(getattr(run, name), truncation) for name in QUANTITIES), threshold=run.threshold, method=run.method
+    )
 
 
 def _scalar(value: Any) -> float:
