@@ -42,14 +42,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from collections import OrderedDict
 from typing import Any
 
 import numpy as np
 from filterpy.common import van_loan_discretization
 
-from spinaxis import analytic, linear
-from spinaxis.errors import ModelError
+from spinaxis import analytic, guard, linear
+from spinaxis.errors import ModelError, ValidityWarning
 
 from .problem import EstimationProblem
 
@@ -593,6 +594,9 @@ class BurningTransition:
     frozen_pieces : int
         Pieces propagated by the frozen linear model (shorter than
         :data:`SHORT_PHASE`).
+    truth_pieces : int
+        Pieces propagated by the truth model because the closed form left
+        its domain there (``estimator.outside_domain = "truth"``).
 
     Notes
     -----
@@ -608,11 +612,22 @@ class BurningTransition:
     model frozen at its midpoint (:func:`spinaxis.linear.frozen`,
     :func:`spinaxis.linear.discretise`, the mean spin): the fallback on a
     piece too short for the adiabatic series (see :data:`SHORT_PHASE`).
+
+    Each closed-form piece goes through the closed forms' rule
+    (:func:`spinaxis.guard.closed_form`), with a flag of the rates or the
+    attitude (the endpoint bound of the small-angle terms, or the truncation,
+    above :data:`spinaxis.validity.THRESHOLD`) counted as leaving the
+    domain too (the block carries no velocity).  Where the rule refuses,
+    ``estimator.outside_domain`` decides: ``"refuse"`` raises the
+    :class:`~spinaxis.errors.ModelError`, ``"truth"`` propagates the piece's
+    points with the truth model (:func:`spinaxis.truth.propagate_schedule`)
+    and warns once with a :class:`~spinaxis.errors.ValidityWarning`.
     """
 
     def __init__(self, problem: EstimationProblem) -> None:
         self.problem = problem
         self.frozen_pieces = 0
+        self.truth_pieces = 0
 
     def _burn(self, shift):
         burn = self.problem.burn
@@ -669,8 +684,55 @@ class BurningTransition:
         state = (x4[:, 0], x4[:, 1], p.spin.rate(a), x4[:, 2], x4[:, 3], *(0.0,) * 7)
         body = (p.body5[0], p.body5[1], p.body5[2], lam, p.body5[4])
         loads = (torque[:, 0], torque[:, 1], load[2], load[3], load[4], load[5])
-        end = analytic.final_state(state, body, [(a, b, loads)], burn=self._burn(shift), positions=False)
+        report: dict[str, Any] = {}
+        end = analytic.final_state(
+            state, body, [(a, b, loads)], burn=self._burn(shift), positions=False, check=False, report=report
+        )
+        try:
+            guard.closed_form(
+                end,
+                truncation=report["truncation"],
+                start=state,
+                body=body,
+                duration=b - a,
+                flag="raise",
+                quantities=("rates", "attitude"),
+            )
+        except ModelError as exc:
+            if p.estimator.outside_domain != "truth":
+                raise ModelError(
+                    f'{exc} (the ukf\'s process model on [{a:g}, {b:g}] s; estimator.outside_domain = "truth" '
+                    "falls back to the truth model there)"
+                ) from None
+            if self.truth_pieces == 0:
+                warnings.warn(
+                    ValidityWarning(
+                        f"the ukf's closed form leaves its domain on [{a:g}, {b:g}] s ({exc}); "
+                        "its sigma points are propagated by the truth model there (estimator.outside_domain)",
+                        ("series",),
+                    ),
+                    stacklevel=2,
+                )
+            self.truth_pieces += 1
+            return self._truth(x4, torque, lam, shift, a, b, load)
         return np.stack([np.broadcast_to(v, (k,)) for v in (end.p, end.q, end.psi, end.phi)], axis=-1)
+
+    def _truth(self, x4, torque, lam, shift, a, b, load) -> np.ndarray:
+        """The fallback outside the closed form's domain: the truth model, point by point."""
+        from spinaxis import truth
+
+        p = self.problem
+        k = x4.shape[0]
+        lam = np.broadcast_to(np.asarray(lam, dtype=float), (k,))
+        out = np.empty((k, 4))
+        for i in range(k):
+            burn = self._burn(None if shift is None else float(shift[i]))
+            body = (*p.body5[:3], float(lam[i]), p.body5[4])
+            state = (x4[i, 0], x4[i, 1], p.spin.rate(a), x4[i, 2], x4[i, 3], *(0.0,) * 7)
+            loads = (float(torque[i, 0]), float(torque[i, 1]), *load[2:])
+            end = truth.propagate_schedule(state, body, [(a, b, loads)], np.array([a, b]), burn=burn).stack()[-1]
+            out[i] = end[[0, 1, 3, 4]]
+        return out
 
     def _frozen(self, x4, torque, lam, shift, a, b, load) -> np.ndarray:
         """The short-piece fallback: the frozen linear model's exact transition, point by point."""

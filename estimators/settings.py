@@ -150,6 +150,14 @@ class EstimatorSection(Section):
         overconfident by model error outside its budget is not starved of
         good samples (a 4-sigma gate, tail 6e-5, would reject about one in
         16000 good samples, and many more of an overconfident filter's).
+    outside_domain : {"refuse", "truth"}
+        What the ukf's process model does in a burn where its closed form
+        leaves its domain (the adiabatic series diverges or the result is
+        not finite, :func:`spinaxis.guard.closed_form`): ``"refuse"`` stops
+        the estimate with a :class:`~spinaxis.errors.ModelError` naming the
+        spin; ``"truth"`` propagates that step's sigma points with the
+        nonlinear truth model (:func:`spinaxis.truth.propagate_schedule`,
+        point by point: slower) and warns once per run.
     """
 
     section = "estimator"
@@ -174,6 +182,9 @@ class EstimatorSection(Section):
     )
     gate: NonNegativeReal = Field(
         7.5, description="sigmas, outlier gate on each sensor's innovation (chi-square); 0 = no gate"
+    )
+    outside_domain: Literal["refuse", "truth"] = Field(
+        "refuse", description='ukf in a burn, where its closed form diverges: "refuse" | "truth" (fall back)'
     )
 
     @model_validator(mode="after")

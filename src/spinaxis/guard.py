@@ -161,7 +161,8 @@ def closed_form(
     threshold: float | None = None,
     spin: Any = None,
     field: str = SPIN_FIELD,
-    warn: bool = True,
+    flag: str = "warn",
+    quantities: tuple[str, ...] | None = None,
     stacklevel: int = 2,
 ) -> States:
     """Apply the rule of the module notes to one closed-form result.
@@ -188,8 +189,16 @@ def closed_form(
         ``start[2]``, else the final spin).
     field : str, optional
         The input field a diverging series is blamed on.
-    warn : bool, optional
-        Emit the :class:`~spinaxis.errors.ValidityWarning` (False: refuse only).
+    flag : {"warn", "raise", "ignore"}, optional
+        What a flagged result does: emit a
+        :class:`~spinaxis.errors.ValidityWarning` (default), raise a
+        :class:`~spinaxis.errors.ModelError` (a caller whose predictor must
+        stay in its domain: the ukf), or nothing (refusal only: a caller
+        that counts its flagged cases itself).
+    quantities : tuple of str, optional
+        The quantities of the endpoint bound that may flag (default all of
+        :data:`spinaxis.validity.QUANTITIES`; a caller that carries no
+        velocity passes ``("rates", "attitude")``).
     stacklevel : int, optional
         Of the warning, counted from the caller of this function.
 
@@ -201,9 +210,13 @@ def closed_form(
     Raises
     ------
     ModelError
-        A diverging series (naming ``field``) or a non-finite component.
+        A diverging series (naming ``field``) or a non-finite component; a
+        flagged result with ``flag="raise"``.
     """
     from . import validity
+
+    if flag not in ("warn", "raise", "ignore"):
+        raise ModelError(f"flag: must be 'warn', 'raise' or 'ignore', got {flag!r}")
 
     limit = validity.THRESHOLD if threshold is None else float(threshold)
     worst = 0.0
@@ -212,7 +225,7 @@ def closed_form(
             spin = out[2] if start is None else start[2]
         worst = series(truncation, spin, field=field)
     states = finite(out)
-    if not warn:
+    if flag == "ignore":
         return states
     series_flag = truncation_message(worst, limit)
     parts = [] if series_flag is None else [series_flag]
@@ -220,7 +233,7 @@ def closed_form(
     if start is not None and body is not None and duration is not None:
         with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
             bound = validity.endpoint_bound(start, states, body, duration, threshold=limit)
-        flagged = bound.quantities()
+        flagged = tuple(name for name in bound.quantities() if quantities is None or name in quantities)
         parts += [f"{name} bound {float(np.max(getattr(bound, name))) * 100:.3g} % of its motion" for name in flagged]
     if parts:
         message = (
@@ -228,6 +241,8 @@ def closed_form(
             + "; ".join(parts)
             + f" (threshold {limit * 100:g} %); check with --model numeric"
         )
-        quantities = flagged + (() if series_flag is None else ("series",))
-        warnings.warn(ValidityWarning(message, quantities), stacklevel=stacklevel + 1)
+        if flag == "raise":
+            raise ModelError(message)
+        names = flagged + (() if series_flag is None else ("series",))
+        warnings.warn(ValidityWarning(message, names), stacklevel=stacklevel + 1)
     return states

@@ -443,7 +443,11 @@ def affine_map(state0, body, schedule, slots, *, burn=None, positions=True, subd
         state, body, sched, burn=burn, positions=positions, subdivide=subdivide, nodes=nodes, check=False
     )
     if check:
-        out = guard.closed_form(out, truncation=error, spin=state0[2], warn=False)
+        # The columns share one spin history: the worst of each component over them is checked, so an
+        # error names no column as a case.
+        with np.errstate(invalid="ignore"):
+            worst = [None if v is None else np.max(np.abs(np.asarray(v, dtype=float))) for v in out]
+        guard.closed_form(worst, truncation=np.max(error), spin=state0[2], flag="ignore")
     values = np.stack([np.full(size, np.nan) if v is None else np.asarray(v, dtype=float) for v in out])
     return values[:, 0], values[:, 1:] - values[:, :1]
 

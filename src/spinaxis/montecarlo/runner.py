@@ -149,7 +149,7 @@ def nominal_screen(plan: Plan) -> Screen:
         checked, truncation = burn.final_state(
             cases.state0, cases.body, cases.schedule, burn=cases.burn, positions=False, check=False
         )
-        guard.closed_form(checked, truncation=truncation, spin=cases.state0[2], warn=False)
+        guard.closed_form(checked, truncation=truncation, spin=cases.state0[2], flag="ignore")
     return Screen.of_nominal(plan, cases, final)
 
 

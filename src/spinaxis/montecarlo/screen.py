@@ -159,7 +159,7 @@ def case_validity(plan: Plan, cases: CaseInputs) -> Validity:
                 cases.state0, cases.body, cases.schedule, t, burn=cases.burn, warn=False, check=False, report=report
             )
         truncation = float(report.get("truncation", 0.0))
-        states = guard.closed_form(states, truncation=truncation, spin=cases.state0[2], warn=False)
+        states = guard.closed_form(states, truncation=truncation, spin=cases.state0[2], flag="ignore")
     except ModelError:  # the inputs were checked: the closed form overflowed or its series diverges
         return Validity(math.inf, math.inf, math.inf, threshold=plan.validity_threshold)
     run = of_run(t, states, cases.body, cases.schedule, burn=cases.burn, threshold=plan.validity_threshold)
