@@ -38,7 +38,7 @@ from typing import Any
 from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
 
-from spinaxis.errors import InputFileError, ScenarioError, SpinaxisError
+from spinaxis.errors import InputFileError, ModelError, ScenarioError, SpinaxisError
 
 __all__ = [
     "FUZZ",
@@ -57,6 +57,12 @@ __all__ = [
     "assert_finite_json",
     "design_and_write",
     "summary",
+    "EXTREME",
+    "TABLES",
+    "durations",
+    "spins",
+    "thrust_table",
+    "run_direct",
 ]
 
 #: Longest a single fuzzed case may run, s.
@@ -893,3 +899,78 @@ def csv_mutations(draw, bases: dict[str, bytes], time_columns: Sequence[str]) ->
         data, what = draw(byte_mutations(data))
         notes.append(what)
     return Case(data, "; ".join(notes))
+
+
+# ---------------------------------------------------------------------------
+# The closed-form kernels called directly from Python
+# ---------------------------------------------------------------------------
+
+#: Magnitudes at the edges of a double and far from the physical ones: subnormal, tiny, huge.
+EXTREME = (5e-324, 1e-310, 1e-300, 1e-12, 1e9, 1e300)
+#: Durations of a direct call, s: subnormal to 1e9, the edges first.
+durations = st.one_of(st.sampled_from((5e-324, 1e-300, 1e-12, 1e-6, 60.0, 1e9)), st.floats(1e-300, 1e9))
+#: Spins of a direct call, rad/s: none, subnormal, 1e-12 to 1e3, both signs.
+spins = st.one_of(
+    st.sampled_from((0.0, 5e-324, 1e-12, 1e-3, 6.2832, 1e3)),
+    st.floats(1e-12, 1e3),
+    st.floats(-1e3, -1e-12),
+)
+#: How the thrust table of a direct call is bent: the default, knots that repeat or coincide,
+#: a single row, subnormal or huge thrust, a burn of 1e-300 s or of 1e9 s.
+TABLES = ("default", "duplicate knot", "zero-length segment", "single row", "subnormal", "huge", "instant", "long")
+
+
+def thrust_table(kind: str) -> tuple[tuple[float, float], ...]:
+    """The rows ``(t, F)`` (s, N) of a thrust table of the kind of :data:`TABLES`."""
+    return {
+        "default": ((0.0, 12000.0), (57.0, 12000.0), (60.0, 0.0)),
+        "duplicate knot": ((0.0, 12000.0), (57.0, 12000.0), (57.0, 12000.0), (60.0, 0.0)),
+        "zero-length segment": ((0.0, 12000.0), (30.0, 12000.0), (30.0, 0.0), (60.0, 0.0)),
+        "single row": ((0.0, 12000.0),),
+        "subnormal": ((0.0, 5e-324), (57.0, 5e-324), (60.0, 0.0)),
+        "huge": ((0.0, 1e300), (57.0, 1e300), (60.0, 0.0)),
+        "instant": ((0.0, 12000.0), (1e-300, 0.0)),
+        "long": ((0.0, 1e-3), (1e9, 1e-3)),
+    }[kind]
+
+
+def run_direct(suite: str, call: Callable[[], Any], note: str) -> str:
+    """Run a direct kernel call: it returns finite numbers, or raises a one-line ModelError or ScenarioError.
+
+    Parameters
+    ----------
+    suite : str
+        Key of :data:`OUTCOMES`.
+    call : callable
+        The call; it returns the arrays to check (any nesting of arrays and floats; None skipped).
+    note : str
+        The inputs, for a failure message.
+
+    Returns
+    -------
+    str
+        ``"ran"`` or ``"rejected <Error>"``.
+    """
+    import numpy as np
+
+    start = time.perf_counter()
+    try:
+        with time_limit():
+            out = call()
+    except (ModelError, ScenarioError) as exc:
+        assert "\n" not in str(exc), f"error message spans lines: {exc!r}\ninputs: {note}"
+        outcome = f"rejected {type(exc).__name__}"
+    except Hang as exc:
+        raise AssertionError(f"hang: {exc}\ninputs: {note}") from None
+    except Exception as exc:
+        raise AssertionError(
+            f"{type(exc).__name__} is not a ModelError or ScenarioError: {exc}\ninputs: {note}"
+        ) from exc
+    else:
+        values = [v for v in (out if isinstance(out, (tuple, list)) else [out]) if v is not None]
+        for value in values:
+            assert np.all(np.isfinite(np.asarray(value, dtype=float))), f"a non-finite result returned\ninputs: {note}"
+        outcome = "ran"
+    elapsed = time.perf_counter() - start
+    assert elapsed <= TIME_LIMIT, f"took {elapsed:.1f} s\ninputs: {note}"
+    return _count(suite, outcome)

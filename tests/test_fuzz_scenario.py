@@ -24,15 +24,21 @@ from pathlib import Path
 
 import pytest
 from fuzzing import (
+    EXTREME,
     FUZZ,
     OUTCOMES,
+    TABLES,
     Case,
     assert_finite_csv,
     assert_finite_json,
     design_and_write,
+    durations,
     run_case,
     run_cli,
+    run_direct,
+    spins,
     summary,
+    thrust_table,
     toml_dumps,
     toml_mutations,
 )
@@ -242,6 +248,17 @@ CONSTANT_BYTES = CONSTANT_MASS_TOML.encode()
 @example(case=edited(BURN, {"body.inertia": [1000.0, 1000.0, 1e-9]}, "D3 grows; was: NaN nodes"))
 @example(case=edited(BURN, {"body.inertia": [1000.0, 1000.0, 1.0]}, "D3 grows; was: unnamed overflow"))
 @example(case=edited(CONSTANT, {"body.rotor_momentum": 1e300}, "was: OverflowError"))
+# The edges of the closed forms' domain (spinaxis.guard): a burn 1e-300 s or 1e9 s long, a spin of
+# 1e-12 and 1e3 rad/s, subnormal rates, and thrust tables with a repeated knot, a zero-length
+# segment or one row; each runs or is refused naming its field, none returns a NaN.
+@example(case=edited(BURN, {"time.duration": 1e-300}, "a burn of 1e-300 s"))
+@example(case=edited(BURN, {"time.duration": 1e9}, "a burn and a coast of 1e9 s"))
+@example(case=edited(BURN, {"initial.rates": [0.01, 0.005, 1e-12]}, "no spin: the series diverges"))
+@example(case=edited(BURN, {"initial.rates": [0.01, 0.005, 1e3]}, "1e3 rad/s"))
+@example(case=edited(BURN, {"initial.rates": [5e-324, 5e-324, 6.2832]}, "subnormal rates"))
+@example(case=edited(BURN, {"propulsion.thrust": [[0.0, 12000.0], [57.0, 12000.0], [57.0, 0.0]]}, "repeated knot"))
+@example(case=edited(BURN, {"propulsion.thrust": [[0.0, 12000.0], [0.0, 12000.0]]}, "zero-length segment"))
+@example(case=edited(BURN, {"propulsion.thrust": [[0.0, 12000.0]]}, "a single row"))
 def test_core_sections_simulate_or_name_the_field(work, case) -> None:
     _run("scenario: simulate", work, case, simulate_to_csv)
 
@@ -323,6 +340,75 @@ def test_control_section_designs_or_names_the_field(work, case) -> None:
 )
 def test_loop_sections_fly_or_name_the_field(work, case) -> None:
     _run("scenario: closed loop", work, case, closed_loop_run)
+
+
+# ---------------------------------------------------------------------------
+# The closed-form kernels called directly from Python
+# ---------------------------------------------------------------------------
+
+#: The default motor's other keys (docs/guide/burn.md's default scenario), for the fuzzed tables.
+_MOTOR = {"isp": 290.0, "inertia_burnout": (850.0, 850.0, 1400.0), "nozzle_distance": (1.2, 1.1)}
+_ENTRIES = ("analytic.final_state", "burn.affine_map", "constant mass", "axial torque")
+
+
+def _direct_burn(kind: str, raw: bool, body):
+    """The burn of a fuzzed table: validated by Propulsion, or swapped raw into a valid Burn (a Python caller's)."""
+    import numpy as np
+
+    from spinaxis.propulsion import Propulsion
+
+    rows = thrust_table(kind)
+    if not raw:
+        return Propulsion(rows, **_MOTOR, thrust_offset=(0.0, 0.0015), thrust_tilt=(0.0035, 0.0)).kernel(body)
+    burn = Propulsion(thrust_table("default"), **_MOTOR, thrust_offset=(0.0, 0.0015)).kernel(body)
+    times, thrust = np.array([t for t, _ in rows]), np.array([f for _, f in rows])
+    return dataclasses.replace(burn, times=times, thrust=thrust)
+
+
+# 150 examples: each is one call of a kernel on one case (about 20 ms; a refusal by the motor's
+# check in microseconds), about 3 s in all; drawn over 4 entry points, 8 tables, raw or validated
+# and 7 magnitudes of the transverse state and of the body, so each pair of entry and table is
+# drawn several times.
+@settings(FUZZ, max_examples=150)
+@given(
+    entry=st.sampled_from(_ENTRIES),
+    duration=durations,
+    spin=spins,
+    rate=st.sampled_from((0.0, *EXTREME, 0.01)),
+    scale=st.sampled_from((1.0, *EXTREME)),
+    table=st.sampled_from(TABLES),
+    raw=st.booleans(),
+)
+@example(entry="analytic.final_state", duration=60.0, spin=1e-3, rate=0.01, scale=1.0, table="default", raw=False)
+@example(entry="burn.affine_map", duration=60.0, spin=1e-3, rate=0.01, scale=1.0, table="default", raw=False)
+def test_the_kernels_called_directly_return_finite_numbers_or_refuse(
+    work, entry, duration, spin, rate, scale, table, raw
+) -> None:
+    """Subnormal and huge magnitudes, durations of 1e-300 to 1e9 s, spins of 1e-12 to 1e3 rad/s and
+    degenerate thrust tables, straight into the kernels: a finite result, or a ModelError or
+    ScenarioError in one line; never another exception, a NaN or an infinity returned."""
+    from spinaxis import analytic
+    from spinaxis import burn as adiabatic
+
+    body = (1000.0 * scale, 1000.0 * scale, 1600.0 * scale, 0.0, 1200.0 * scale)
+    state0 = (rate, 0.5 * rate, spin, 0.1 * rate, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    note = f"{entry}, duration {duration!r} s, spin {spin!r} rad/s, rate {rate!r}, scale {scale!r}, {table} table"
+
+    def call():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # validity and stability warnings are not failures
+            if entry == "constant mass":
+                return list(analytic.final_state(state0, body, [(0.0, duration, (1.0, 0.0, 0.0, 0.0, 0.0, 5.0))]))
+            if entry == "axial torque":
+                return list(analytic.final_state(state0, body, [(0.0, duration, (0.0, 0.0, 1e-3, 1.0, 0.0, 0.0))]))
+            burn = _direct_burn(table, raw, body)
+            schedule = [(0.0, duration, (0.5, -0.2, 0.0, 0.0, 0.0, 0.0))]
+            if entry == "analytic.final_state":
+                return list(analytic.final_state(state0, body, schedule, burn=burn))
+            base, jac = adiabatic.affine_map(state0, body, schedule, [("state", 0), ("load", 0, 1)], burn=burn)
+            return [base, jac]
+
+    run_direct(f"direct: {entry}", call, note + (" (raw)" if raw else ""))
 
 
 # ---------------------------------------------------------------------------
