@@ -331,8 +331,8 @@ class Burn:
     def __post_init__(self) -> None:
         # A Burn built in Python skips Propulsion's checks: its table must still be one the kernels can cut.
         times, thrust = np.asarray(self.times, dtype=float), np.asarray(self.thrust, dtype=float)
-        if times.ndim not in (1, 2) or times.shape[0] < 2:
-            raise ScenarioError("times", f"needs at least 2 rows (K,) or (K, cases), got shape {times.shape}")
+        if times.ndim < 1 or times.shape[0] < 2:
+            raise ScenarioError("times", f"needs at least 2 rows (K,) or (K, cases...), got shape {times.shape}")
         if thrust.shape != times.shape:
             raise ScenarioError("thrust", f"must have the shape of times {times.shape}, got {thrust.shape}")
         if not (np.all(np.isfinite(times)) and np.all(np.diff(times, axis=0) >= 0.0)):
