@@ -36,6 +36,7 @@ not depend on the symbolic inputs).
 
 from __future__ import annotations
 
+import math
 import warnings
 from typing import Any
 
@@ -138,6 +139,9 @@ def finite(out: Any) -> States:
         unstable spin integrated for so long that it overflowed.
     """
     arrays = States(*out)
+    present = [arr for arr in arrays if arr is not None]
+    if all(np.ndim(arr) == 0 for arr in present) and math.isfinite(sum(abs(float(arr)) for arr in present)):
+        return arrays  # one case of numbers: no array reductions (a tenth of their cost)
     for name, arr in zip(STATE_NAMES, arrays):
         if arr is None:
             continue
