@@ -173,8 +173,49 @@ def test_the_mpc_refuses_the_slow_burn_naming_the_spin() -> None:
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ValidityWarning)
-        with pytest.raises(ModelError, match=FIELD):
+        with pytest.raises(ModelError, match=FIELD + r".*loop\.outside_domain"):
             closed_loop(_slow_scenario(duration=2.0, steps=21), seed=0)
+
+
+def _loop_scenario(mode, spin):
+    text = DEFAULT_SCENARIO_TOML.replace("rates = [0.01, 0.005, 6.2832]", f"rates = [0.01, 0.005, {spin!r}]")
+    text = text.replace("duration = 60.0", "duration = 2.0").replace("steps = 2001", "steps = 21")
+    return loads_scenario(text + f'[loop]\noutside_domain = "{mode}"\n')
+
+
+def test_the_mpc_falls_back_to_the_truth_model_with_a_warning() -> None:
+    from spinaxis.controllers.feedback.loop import closed_loop
+
+    with pytest.warns(ValidityWarning, match="MPC's closed form leaves its domain"):
+        result = closed_loop(_loop_scenario("truth", SLOW), seed=0)
+    result.check_finite()
+    assert np.all(np.isfinite(result.applied))
+
+
+def test_the_truth_models_map_agrees_with_the_closed_forms_in_its_domain() -> None:
+    # The default burn at its nominal spin, one control period: the central differences of the
+    # truth model against the exact affine map of the closed form.  They differ by the closed form's
+    # own error (1.1e-6 of the largest entry, in the velocity's response to the attitude), the
+    # curvature of the steps and the truth's tolerance (1e-10).
+    from spinaxis.controllers.feedback.horizon import REGULATED_STATE, ModelGrid
+
+    grid = ModelGrid(BODY, DEFAULT.initial.as_tuple(), SCHEDULE, BURN, 0.2, outside_domain="truth")
+    closed = grid.segment(0)
+    state = (0.0, 0.0, DEFAULT.initial.as_tuple()[2]) + (0.0,) * 9
+    schedule = [(0.0, 0.2, (0.0,) * 6)]
+    base, jac = grid._truth_map(state, schedule, 8)
+    rows = list(REGULATED_STATE)
+    np.testing.assert_allclose(jac[rows, :6], closed.A, rtol=0.0, atol=3e-6 * np.abs(closed.A).max())
+    np.testing.assert_allclose(jac[rows, 6:], closed.B, rtol=0.0, atol=1e-5 * np.abs(closed.B).max())
+    assert grid.truth_segments == 0  # in the domain: the closed form's map was taken
+
+
+def test_a_bad_loop_outside_domain_is_refused_naming_the_field() -> None:
+    from spinaxis.controllers.feedback.settings import LoopSection
+
+    with pytest.raises(ScenarioError) as info:
+        loads_scenario(DEFAULT_SCENARIO_TOML + '[loop]\noutside_domain = "truth model"\n').settings(LoopSection)
+    assert info.value.field == "loop.outside_domain"
 
 
 # The ukf's process model over 20 s of the burn at 0.01 rad/s: the series holds (28 % truncation)

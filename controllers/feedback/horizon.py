@@ -62,20 +62,27 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import warnings
 
 import numpy as np
 
 from spinaxis import burn as adiabatic
-from spinaxis.errors import ModelError
+from spinaxis.errors import ModelError, ValidityWarning
 from spinaxis.estimators.spin import SpinHistory
 from spinaxis.model import TIME_RTOL, time_tolerance
 
-__all__ = ["REGULATED_STATE", "PAST_END", "SegmentMap", "Horizon", "ModelGrid"]
+__all__ = ["REGULATED_STATE", "PAST_END", "OUTSIDE_DOMAIN", "TRUTH_STEPS", "SegmentMap", "Horizon", "ModelGrid"]
 
 #: Indices of the regulated state ``p, q, psi, phi, v1, v2`` in the 12-state.
 REGULATED_STATE = (0, 1, 3, 4, 6, 7)
 #: What the horizon past the end of the run predicts (module notes).
 PAST_END = ("coast", "hold")
+#: What a segment does where the burn's closed form leaves its domain (``loop.outside_domain``).
+OUTSIDE_DOMAIN = ("refuse", "truth")
+#: Central-difference steps of the truth model's map (``loop.outside_domain = "truth"``): p, q
+#: (rad/s), psi, phi (rad), v1, v2 (m/s), then M1, M2 (N m).  The truth model is linear in these to
+#: second order, and the steps keep its curvature and its round-off (rtol 1e-10) below 1e-6 of a column.
+TRUTH_STEPS = (1e-5, 1e-5, 1e-5, 1e-5, 1e-3, 1e-3, 1e-2)
 #: Slots of :func:`spinaxis.burn.affine_map`: the regulated state, then M1, M2 of each piece.
 _STATE_SLOTS = tuple(("state", k) for k in REGULATED_STATE)
 #: Gauss-Legendre points per segment of the force-velocity quadrature.
@@ -178,6 +185,13 @@ class ModelGrid:
         Grid step (the control period), s.
     past_end : {"coast", "hold"}, default "coast"
         What a segment past ``T`` is (module notes).
+    outside_domain : {"refuse", "truth"}, default "refuse"
+        A segment whose burning closed form is refused
+        (:func:`spinaxis.burn.affine_map`, a diverging series or a
+        non-finite map): raise the :class:`~spinaxis.errors.ModelError`, or
+        take the truth model's map there (central differences of
+        :func:`spinaxis.truth.propagate_schedule`, :data:`TRUTH_STEPS`) with
+        one :class:`~spinaxis.errors.ValidityWarning`.
 
     Attributes
     ----------
@@ -190,9 +204,17 @@ class ModelGrid:
         Grid index of the last segment that starts inside the run.
     """
 
-    def __init__(self, body5, state0, schedule, burn, period: float, past_end: str = "coast") -> None:
+    def __init__(
+        self, body5, state0, schedule, burn, period: float, past_end: str = "coast", outside_domain: str = "refuse"
+    ) -> None:
         if past_end not in PAST_END:
             raise ModelError(f"past_end: must be one of {', '.join(map(repr, PAST_END))}, got {past_end!r}")
+        if outside_domain not in OUTSIDE_DOMAIN:
+            raise ModelError(
+                f"outside_domain: must be one of {', '.join(map(repr, OUTSIDE_DOMAIN))}, got {outside_domain!r}"
+            )
+        self.outside_domain = outside_domain
+        self.truth_segments = 0
         self.body5 = tuple(float(v) for v in body5)
         self.schedule = [(float(a), float(b), tuple(float(v) for v in ld)) for a, b, ld in schedule]
         self.burn = burn
@@ -293,7 +315,25 @@ class ModelGrid:
         state = (0.0, 0.0, r_j, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         slots = list(_STATE_SLOTS) + [("load", i, k) for i in range(len(pieces)) for k in (0, 1)]
         schedule = [(a, b, (0.0, 0.0, *load[2:])) for a, b, load, _inside in pieces]
-        base, jac = adiabatic.affine_map(state, self.body5, schedule, slots, burn=self.burn, positions=False)
+        try:
+            base, jac = adiabatic.affine_map(state, self.body5, schedule, slots, burn=self.burn, positions=False)
+        except ModelError as exc:
+            where = f"[{pieces[0][0]:g}, {pieces[-1][1]:g}] s"
+            if self.outside_domain != "truth":
+                raise ModelError(
+                    f'{exc} (the MPC\'s model on {where}; loop.outside_domain = "truth" takes the truth model there)'
+                ) from None
+            if self.truth_segments == 0:
+                warnings.warn(
+                    ValidityWarning(
+                        f"the MPC's closed form leaves its domain on {where} ({exc}); the truth model's map is "
+                        "taken there (loop.outside_domain)",
+                        ("series",),
+                    ),
+                    stacklevel=2,
+                )
+            self.truth_segments += 1
+            base, jac = self._truth_map(state, schedule, len(slots))
         if not (np.all(np.isfinite(base[:9])) and np.all(np.isfinite(jac[:9]))):
             raise ModelError(f"the model's closed form is not finite on [{pieces[0][0]:g}, {pieces[-1][1]:g}] s")
         rows = list(REGULATED_STATE)
@@ -314,6 +354,37 @@ class ModelGrid:
         if key is not None:
             self._cache[key] = new
         return new
+
+    def _truth_map(self, state, schedule, n_slots: int) -> tuple[np.ndarray, np.ndarray]:
+        """The map of :func:`spinaxis.burn.affine_map` taken from the truth model (central differences).
+
+        The slots are those of :meth:`_map`: the regulated state, then ``M1, M2`` of each piece."""
+        from spinaxis import truth
+
+        end = float(schedule[-1][1])
+
+        def final(state_, schedule_):
+            out = truth.propagate_schedule(state_, self.body5, schedule_, [end], burn=self.burn)
+            return out.stack()[-1]
+
+        base = final(state, schedule)
+        jac = np.empty((12, n_slots))
+        for n in range(n_slots):
+            step = TRUTH_STEPS[min(n, len(TRUTH_STEPS) - 1)]
+            moved = []
+            for sign in (1.0, -1.0):
+                if n < len(_STATE_SLOTS):
+                    k = _STATE_SLOTS[n][1]
+                    changed = [*state[:k], state[k] + sign * step, *state[k + 1 :]]
+                    moved.append(final(changed, schedule))
+                else:
+                    piece, k = divmod(n - len(_STATE_SLOTS), 2)
+                    a, b, load = schedule[piece]
+                    load = tuple(v + sign * step if i == k else v for i, v in enumerate(load))
+                    moved.append(final(state, [*schedule[:piece], (a, b, load), *schedule[piece + 1 :]]))
+            jac[:, n] = (moved[0] - moved[1]) / (2.0 * step)
+        base[9:] = np.nan  # positions=False, as the closed form's map
+        return base, jac
 
     def known_torque(self, j: int) -> np.ndarray:
         """Mean thrust misalignment torque over segment ``j``'s part inside the run.

@@ -161,10 +161,14 @@ class _Navigator:
     theta0 + r0 t`` without a burn; the burn's spin solution with one), so
     the estimated ``u`` turns back into the inertial velocity in its own
     frame.  The velocity is dead-reckoned over each period with the model
-    (:func:`spinaxis.analytic.final_state`, ``burn=`` the model's motor).
+    (:func:`spinaxis.analytic.final_state`, ``burn=`` the model's motor);
+    where that refuses (its series diverges), ``loop.outside_domain =
+    "truth"`` dead-reckons the period with the truth model
+    (:func:`spinaxis.truth.propagate_schedule`) instead.
     """
 
-    def __init__(self, scenario: Scenario, estimator: _KnownInputFilter) -> None:
+    def __init__(self, scenario: Scenario, estimator: _KnownInputFilter, outside_domain: str = "refuse") -> None:
+        self.outside_domain = outside_domain
         self.estimator = estimator
         self.spin = estimator.kf.problem.spin
         self.body = scenario.body.as_tuple()
@@ -181,7 +185,15 @@ class _Navigator:
             # The model's loads with the estimated disturbance torque, plus the applied control.
             loads = [(a, b, (md[0], md[1], *ld[2:])) for a, b, ld in self.schedule]
             sched = overlay(loads, _control_rows(pieces), start=t_prev, end=t)
-            reckoned = analytic.final_state(tuple(previous), self.body, sched, burn=self.burn)
+            try:
+                reckoned = analytic.final_state(tuple(previous), self.body, sched, burn=self.burn)
+            except ModelError as exc:
+                if self.outside_domain != "truth":
+                    raise ModelError(
+                        f'{exc} (the loop\'s dead reckoning on [{t_prev:g}, {t:g}] s; loop.outside_domain = "truth" '
+                        "takes the truth model there)"
+                    ) from None
+                reckoned = truth.propagate_schedule(tuple(previous), self.body, sched, [t], burn=self.burn).stack()[-1]
             out[6:12] = np.array(reckoned[6:12], dtype=float)
         theta = float(self.spin.angle(t))
         out[0], out[1] = x[i["p"]], x[i["q"]]
@@ -223,6 +235,7 @@ def _make_controller(scenario: Scenario, loop: LoopSection, period: float, actua
         (loop.rate_scale, loop.angle_scale, loop.drift_scale, loop.torque_scale),
         burn=scenario.burn(),
         period=period,
+        outside_domain=loop.outside_domain,
     )
     if kind == "lqr":
         from .lqr import LQRController, design_lqr
@@ -414,7 +427,7 @@ class ClosedLoop:
             scenario, settings, self.period, self.actuators, profile, dict(mpc_options or {})
         )
         self._delayed = settings.delay and getattr(self.controller, "delayed", True)
-        self._navigator = _Navigator(scenario, self._filter)
+        self._navigator = _Navigator(scenario, self._filter, settings.outside_domain)
         self.k = 0
         self.state = np.array(scenario.initial.as_tuple(), dtype=float)
         self.command = np.zeros(2)

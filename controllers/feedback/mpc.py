@@ -306,7 +306,7 @@ class MPCController:
         grid = regulation.model
         if grid is None or abs(grid.period - self.period) > 1e-12 * self.period or past_end != grid.past_end:
             reg = regulation
-            grid = ModelGrid(reg.body5, reg.state0, reg.schedule, reg.burn, self.period, past_end)
+            grid = ModelGrid(reg.body5, reg.state0, reg.schedule, reg.burn, self.period, past_end, reg.outside_domain)
         self.grid = grid
         self._W = np.diag(np.diag(regulation.Q))
         self._w_diag = np.tile(np.diag(regulation.Q), self.horizon)

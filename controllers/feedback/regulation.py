@@ -75,6 +75,9 @@ class Regulation:
         ignition.
     period : float, optional
         Control period, s: the grid of :attr:`model` (needed with a burn).
+    outside_domain : {"refuse", "truth"}, optional
+        Where the model's closed form leaves its domain
+        (:class:`~spinaxis.controllers.feedback.horizon.ModelGrid`).
 
     Attributes
     ----------
@@ -86,14 +89,21 @@ class Regulation:
         Torque weight ``I / torque_scale^2``.
     """
 
-    def __init__(self, body5, state0, schedule, scales, *, burn=None, period: float | None = None) -> None:
+    def __init__(
+        self, body5, state0, schedule, scales, *, burn=None, period: float | None = None, outside_domain: str = "refuse"
+    ) -> None:
         self.body5 = tuple(float(v) for v in body5)
         self.state0 = tuple(float(v) for v in state0)
         self.schedule = [(float(a), float(b), tuple(float(v) for v in ld)) for a, b, ld in schedule]
         self.burn = burn
         if burn is not None and period is None:
             raise ModelError("period: a burning model needs the control period (the grid of its spin history)")
-        self.model = None if period is None else ModelGrid(self.body5, self.state0, self.schedule, burn, period)
+        self.outside_domain = outside_domain
+        self.model = (
+            None
+            if period is None
+            else ModelGrid(self.body5, self.state0, self.schedule, burn, period, outside_domain=outside_domain)
+        )
         self.r0 = self.state0[2]
         self.theta0 = self.state0[5]
         self.duration = self.schedule[-1][1]

@@ -16,6 +16,7 @@ Both sections are optional: a file without them keeps exactly its former
     angle_scale = 1e-3            # rad, Bryson scale of psi, phi
     drift_scale = 1e-3            # m/s, Bryson scale of the transverse drift
     torque_scale = 20.0           # N m, Bryson scale of the control torque
+    outside_domain = "refuse"     # "refuse" | "truth": where the burning closed form diverges
     [truth]                       # overrides for the plant only; the model keeps [body], [loads], [propulsion]
     inertia = [1030.0, 985.0, 1580.0]   # D1, D2, D3, kg m^2 (at ignition)
     torque = [21.0, -3.0, 0.0]          # M1, M2, M3, N m, on every segment
@@ -37,7 +38,7 @@ refuses a ``[truth]`` propulsion key in a scenario without ``[propulsion]``
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 from pydantic import Field, Strict, model_validator
 
@@ -93,6 +94,14 @@ class LoopSection(Section):
     rate_scale, angle_scale, drift_scale, torque_scale : float
         Bryson scales (rad/s, rad, m/s, N m, > 0) of the quadratic cost of
         the MPC and the LQR: a state or torque of that size costs 1.
+    outside_domain : {"refuse", "truth"}
+        What the model does on a control period where its burning closed
+        form leaves its domain (its adiabatic series diverges or its map is
+        not finite, :func:`spinaxis.guard.closed_form`): ``"refuse"`` stops
+        the run with a :class:`~spinaxis.errors.ModelError` naming the spin;
+        ``"truth"`` takes the truth model's map of that period (central
+        differences, :data:`spinaxis.controllers.feedback.horizon.TRUTH_STEPS`;
+        slower) and warns once.
     """
 
     section = "loop"
@@ -110,6 +119,9 @@ class LoopSection(Section):
     angle_scale: PositiveReal = Field(1e-3, description="rad, Bryson scale of psi, phi")
     drift_scale: PositiveReal = Field(1e-2, description="m/s, Bryson scale of the transverse drift")
     torque_scale: PositiveReal = Field(20.0, description="N m, Bryson scale of the control torque")
+    outside_domain: Literal["refuse", "truth"] = Field(
+        "refuse", description='where the model\'s burning closed form diverges: "refuse" | "truth" (its map)'
+    )
 
     @model_validator(mode="after")
     def _choice(self) -> LoopSection:
