@@ -28,10 +28,14 @@ Callers that must skip the rule for speed pass ``check=False`` to the entry
 point (documented there) and apply the rule, or their own count of the
 cases, where it matters: the Monte Carlo screens its cases
 (:mod:`spinaxis.montecarlo.screen`) and refuses a nominal case the rule
-refuses; the optimiser checks its design at the numeric solution.
-CasADi expressions cannot be checked symbolically: the affine map behind
-them is checked instead (the spin history, which decides the series, does
-not depend on the symbolic inputs).
+refuses; the optimiser checks its design at the numeric solution.  A
+predictor that must stay in its domain raises on a flag too
+(``flag="raise"``: the ukf's process model in a burn), and the closed loop
+and the ukf then refuse or fall back to the truth model as
+``loop.outside_domain`` / ``estimator.outside_domain`` say.  CasADi
+expressions cannot be checked symbolically: the affine map behind them is
+checked instead (the spin history, which decides the series, does not
+depend on the symbolic inputs).
 """
 
 from __future__ import annotations
