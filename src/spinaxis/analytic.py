@@ -935,16 +935,10 @@ def final_state(
         )
         if report is not None:
             report["truncation"] = truncation
-        if not check:
-            return out
-        return guard.closed_form(
-            out,
-            truncation=truncation,
-            start=state0,
-            body=body,
-            duration=schedule[-1][1] - schedule[0][0],
-            threshold=threshold,
-            stacklevel=2,
+        return (
+            guard.schedule_end(out, state0, body, schedule, truncation=truncation, threshold=threshold)
+            if check
+            else out
         )
     if report is not None:
         report["truncation"] = 0.0
@@ -964,14 +958,5 @@ def final_state(
     if numeric:
         chunked = _chunked(chain, state0, body, [load for _, _, load in schedule], 0.0)
         out = chunked if chunked is not None else chain(state0, body, [load for _, _, load in schedule], None)
-        if not check:
-            return States(*out)
-        return guard.closed_form(
-            out,
-            start=state0,
-            body=body,
-            duration=sum(durations),
-            threshold=threshold,
-            stacklevel=2,
-        )
+        return guard.schedule_end(out, state0, body, schedule, threshold=threshold) if check else States(*out)
     return States(*chain(state0, body, [load for _, _, load in schedule], None))

@@ -49,7 +49,7 @@ import numpy as np
 from .errors import ModelError, ValidityWarning
 from .quantities import STATE_NAMES, States
 
-__all__ = ["SPIN_FIELD", "closed_form", "series", "finite", "truncation_message"]
+__all__ = ["SPIN_FIELD", "closed_form", "schedule_end", "series", "finite", "truncation_message"]
 
 #: The field a diverging series is blamed on: the spin of the initial state
 #: (the series needs the nutation fast against the burn's changes).
@@ -254,3 +254,33 @@ def closed_form(
         names = flagged + (() if series_flag is None else ("series",))
         warnings.warn(ValidityWarning(message, names), stacklevel=stacklevel + 1)
     return states
+
+
+def schedule_end(out: Any, start: Any, body: Any, schedule: Any, *, truncation: Any = None, threshold=None) -> States:
+    """:func:`closed_form` of the final state of a schedule, from its two ends.
+
+    Parameters
+    ----------
+    out : sequence of 12
+        The state at the end of the schedule.
+    start : sequence of 12
+        The state at its start.
+    body : sequence of 5
+        ``D1, D2, D3, lam, mass`` (at ignition with a burn).
+    schedule : sequence of (t_start, t_end, load6)
+        The contiguous segments flown (their span is the duration, s).
+    truncation : float or ndarray, optional
+        The burn predictor's truncation estimate per case.
+    threshold : float, optional
+        Flag threshold (default :data:`spinaxis.validity.THRESHOLD`).
+
+    Returns
+    -------
+    States
+        ``out``, checked; a warning points at the caller of the entry point
+        that called this function.
+    """
+    duration = schedule[-1][1] - schedule[0][0]
+    return closed_form(
+        out, truncation=truncation, start=start, body=body, duration=duration, threshold=threshold, stacklevel=3
+    )

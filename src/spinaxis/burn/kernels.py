@@ -323,15 +323,7 @@ def final_state(
     with np.errstate(**QUIET):
         out, error = _final_state(state0, body, schedule, burn, positions, subdivide, nodes, order, estimate)
     if check:
-        out = guard.closed_form(
-            out,
-            truncation=error,
-            start=state0,
-            body=body,
-            duration=schedule[-1][1] - schedule[0][0],
-            threshold=threshold,
-            stacklevel=2,
-        )
+        out = guard.schedule_end(out, state0, body, schedule, truncation=error, threshold=threshold)
     return out, error
 
 
