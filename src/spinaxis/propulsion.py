@@ -339,6 +339,22 @@ class Burn:
             raise ScenarioError("times", "must be finite and non-decreasing, s")
         if not (np.all(np.isfinite(thrust)) and np.all(thrust >= 0.0)):
             raise ScenarioError("thrust", "must be finite and >= 0 N")
+        from .scenario.types import MAGNITUDE
+
+        for name in ("mass0", "propellant", "inertia0", "inertia_bo"):
+            value = getattr(self, name)
+            parts = value if isinstance(value, tuple) else (value,)  # a tuple may mix case arrays and floats
+            if not all(np.all(np.abs(np.asarray(v, dtype=float)) <= MAGNITUDE) for v in parts):  # NaN fails too
+                # Beyond it the rates per kilogram burnt overflow into NaN (a scenario never gets here).
+                raise ScenarioError(name, f"must be finite and at most {MAGNITUDE:g} in magnitude (SI units)")
+        propellant = np.asarray(self.propellant, dtype=float)
+        if not (np.all(np.isfinite(propellant)) and np.all(propellant > 0.0)):
+            # Its rates of change (inertia, nozzle distance) are per kilogram burnt: 0/0 without propellant.
+            raise ScenarioError(
+                "propulsion.thrust",
+                f"the burn consumes no propellant (impulse / (g0 isp) = {float(np.min(propellant)):.3g} kg): "
+                "a zero or underflowing thrust table is no burn; remove [propulsion]",
+            )
         impulse = self.total_impulse
         object.__setattr__(self, "_impulse", float(impulse) if np.ndim(impulse) == 0 else impulse)
 
