@@ -46,9 +46,11 @@ def test_a_nan_in_a_series_is_an_infinite_estimate_not_a_zero_one(half_length) -
 
 def test_a_nan_load_gives_an_infinite_truncation_estimate() -> None:
     state0 = (0.01, 0.005, 2.0) + (0.0,) * 9
-    _out, error = adiabatic.final_state(state0, SPIN_BODY, [(0.0, 10.0, (np.nan, 0.0, 1e-3, 0.0, 0.0, 0.0))])
+    _out, error = adiabatic.final_state(
+        state0, SPIN_BODY, [(0.0, 10.0, (np.nan, 0.0, 1e-3, 0.0, 0.0, 0.0))], check=False
+    )
     assert error == np.inf
-    _out, error = adiabatic.final_state(state0, SPIN_BODY, [(0.0, 10.0, (0.0, 0.0, 1e-3, 0.0, 0.0, 0.0))])
+    _out, error = adiabatic.final_state(state0, SPIN_BODY, [(0.0, 10.0, (0.0, 0.0, 1e-3, 0.0, 0.0, 0.0))], check=False)
     assert error < 1e-6
 
 
@@ -68,7 +70,8 @@ def test_no_runtime_warning_escapes_the_burn_kernels(name) -> None:
     t = np.linspace(0.0, schedule[-1][1], 11)
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)
-        final, error = adiabatic.final_state(state0, body, schedule, burn=burn)
+        # The kernels' raw results (check=False): their own rule would refuse them.
+        final, error = adiabatic.final_state(state0, body, schedule, burn=burn, check=False)
         samples, sampled_error = adiabatic.propagate_schedule(state0, body, schedule, t, burn=burn)
         # Refused or finite: a non-finite state comes with a truncation estimate past the limit.
         for states, estimate in ((final, error), (samples, sampled_error)):
@@ -180,7 +183,7 @@ def test_a_diverging_series_on_a_run_short_against_its_nutation_is_refused() -> 
     with pytest.raises(ModelError, match=r"series diverges.*initial\.rates\[2\]"):
         spinaxis.simulate(scenario, model="analytic")
     state0, body, schedule = scenario.initial.as_tuple(), scenario.body.as_tuple(), scenario.schedule().kernel()
-    _final, error = adiabatic.final_state(state0, body, schedule)
+    _final, error = adiabatic.final_state(state0, body, schedule, check=False)
     (a, b, load) = schedule[0]
     coef = adiabatic.coefficients(state0[2], body, load, None, a, b)
     assert coef.reach < 0.25 and float(error) == float(coef.error / coef.reach) > 5.0
@@ -214,7 +217,7 @@ def test_a_series_cut_to_its_leading_term_at_a_slow_spin_is_refused() -> None:
     with pytest.raises(ModelError, match=r"series diverges.*initial\.rates\[2\]"):
         spinaxis.simulate(scenario, model="analytic")
     state0, body = scenario.initial.as_tuple(), scenario.body.as_tuple()
-    _final, error = adiabatic.final_state(state0, body, scenario.schedule().kernel())
+    _final, error = adiabatic.final_state(state0, body, scenario.schedule().kernel(), check=False)
     assert error > 1e6
 
 

@@ -329,6 +329,32 @@ class Burn:
     tilt: tuple
 
     def __post_init__(self) -> None:
+        # A Burn built in Python skips Propulsion's checks: its table must still be one the kernels can cut.
+        times, thrust = np.asarray(self.times, dtype=float), np.asarray(self.thrust, dtype=float)
+        if times.ndim < 1 or times.shape[0] < 2:
+            raise ScenarioError("times", f"needs at least 2 rows (K,) or (K, cases...), got shape {times.shape}")
+        if thrust.shape != times.shape:
+            raise ScenarioError("thrust", f"must have the shape of times {times.shape}, got {thrust.shape}")
+        if not (np.all(np.isfinite(times)) and np.all(np.diff(times, axis=0) >= 0.0)):
+            raise ScenarioError("times", "must be finite and non-decreasing, s")
+        if not (np.all(np.isfinite(thrust)) and np.all(thrust >= 0.0)):
+            raise ScenarioError("thrust", "must be finite and >= 0 N")
+        from .scenario.types import MAGNITUDE
+
+        for name in ("mass0", "propellant", "inertia0", "inertia_bo"):
+            value = getattr(self, name)
+            parts = value if isinstance(value, tuple) else (value,)  # a tuple may mix case arrays and floats
+            if not all(np.all(np.abs(np.asarray(v, dtype=float)) <= MAGNITUDE) for v in parts):  # NaN fails too
+                # Beyond it the rates per kilogram burnt overflow into NaN (a scenario never gets here).
+                raise ScenarioError(name, f"must be finite and at most {MAGNITUDE:g} in magnitude (SI units)")
+        propellant = np.asarray(self.propellant, dtype=float)
+        if not (np.all(np.isfinite(propellant)) and np.all(propellant > 0.0)):
+            # Its rates of change (inertia, nozzle distance) are per kilogram burnt: 0/0 without propellant.
+            raise ScenarioError(
+                "propulsion.thrust",
+                f"the burn consumes no propellant (impulse / (g0 isp) = {float(np.min(propellant)):.3g} kg): "
+                "a zero or underflowing thrust table is no burn; remove [propulsion]",
+            )
         impulse = self.total_impulse
         object.__setattr__(self, "_impulse", float(impulse) if np.ndim(impulse) == 0 else impulse)
 

@@ -253,8 +253,8 @@ def burn_fractions(plan: Plan, deltas: dict[str, np.ndarray]) -> np.ndarray:
         Fractions of the motion of rates, attitude and velocity
         (:data:`spinaxis.validity.QUANTITIES`), as
         :func:`spinaxis.montecarlo.screen.case_validity` gives them case by
-        case; infinite for a case whose series diverges or whose trajectory
-        overflows.
+        case (the small-angle estimate plus the truncation); infinite for a
+        case whose series diverges or whose trajectory overflows.
     """
     from ..analytic import SERIES_LIMIT
     from ..burn.accuracy import fractions as truncation_fractions
