@@ -517,9 +517,10 @@ def _propagate(state, body, load, t, second_order, t_max, positions, cache):
 
 #: Truncation estimate of the burn predictor (last kept term of its adiabatic
 #: series over the first, :mod:`spinaxis.burn`) at which the series is taken
-#: to diverge and the result is refused: on the default burn it is 4e-5 at
-#: 6.28 rad/s of spin, 0.24 at 0.1 rad/s (already flagged by the validity
-#: guard) and 6 at 0.03 rad/s, where the closed form is 40 times its motion off.
+#: to diverge and the result is refused: on the default burn (transverse
+#: rates 0.01, 0.005 rad/s) it is 4.0e-5 at 6.28 rad/s of spin, 0.042 at 0.3
+#: rad/s and 0.62 at 0.1 rad/s (accepted and flagged), 1.4 at 0.07 rad/s and
+#: 15 at 0.03 rad/s (refused).
 SERIES_LIMIT = 1.0
 
 #: Elements per block when a large numpy evaluation is split: the blocks'
