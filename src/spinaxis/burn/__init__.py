@@ -106,7 +106,7 @@ from .kernels import (
     propagate_schedule,
 )
 from .modes import spin
-from .series import NODES, ORDER, nodes_for
+from .series import NODES, ORDER, nodes_for, run_truncation
 
 __all__ = [
     "NODES",
@@ -115,6 +115,7 @@ __all__ = [
     "AFFINE_STATE",
     "AFFINE_LOAD",
     "nodes_for",
+    "run_truncation",
     "Coefficients",
     "Parts",
     "coefficients",

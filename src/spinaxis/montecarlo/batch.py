@@ -219,7 +219,7 @@ def burn_trajectories(cases: CaseInputs, t: np.ndarray, n: int) -> tuple[list[np
                 new = adiabatic.propagate_interval(coef, start)
                 for i in range(12):
                     state[i][index] = new[i]
-    return out, adiabatic.series.run_truncation(error, reach)
+    return out, adiabatic.run_truncation(error, reach)
 
 
 def _sample(adiabatic, coef, start, t, a, b, last, out, k) -> None:
