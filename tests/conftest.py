@@ -49,31 +49,56 @@ def _defined_in_tests(fixturedef) -> bool:
         return False
 
 
-def _group(item: pytest.Item) -> str | None:
-    """The xdist group of a test: a shared session fixture's name, else its module when it
-    uses a module- or session-scoped fixture of the suite, else None."""
+def _keys(item: pytest.Item) -> set[str]:
+    """What ties a test to one worker: the shared session fixtures it uses, and its module
+    when it uses a module- or session-scoped fixture of the suite."""
     info = getattr(item, "_fixtureinfo", None)
     if info is None:
-        return None
+        return set()
     names = set(info.names_closure)
-    for name in SHARED:
-        if name in names:
-            return name
-    for name in names.difference(CHEAP):
+    keys = names.intersection(SHARED)
+    for name in names.difference(CHEAP, SHARED):
         defs = info.name2fixturedefs.get(name)
         if defs and defs[-1].scope in ("module", "package", "session") and _defined_in_tests(defs[-1]):
-            return item.nodeid.split("::", 1)[0]
-    return None
+            keys.add(item.nodeid.split("::", 1)[0])
+            break
+    return keys
+
+
+def _groups(items) -> dict[str, str]:
+    """Key -> its xdist group: keys that one test holds together are one group.
+
+    A test that uses a module's fixture and a shared session fixture joins the two, so
+    neither fixture is built on two workers (the burn-time trade of
+    ``test_optimiser_burn.py``, built once, was built twice when one of its tests also
+    used ``default_design``)."""
+    parent: dict[str, str] = {}
+
+    def root(key: str) -> str:
+        while parent.setdefault(key, key) != key:
+            key = parent[key]
+        return key
+
+    for item in items:
+        keys = sorted(_keys(item))
+        for key in keys[:1]:
+            root(key)
+        for other in keys[1:]:
+            a, b = root(keys[0]), root(other)
+            if a != b:
+                parent[max(a, b)] = min(a, b)
+    return {key: root(key) for key in parent}
 
 
 def pytest_collection_modifyitems(config, items) -> None:  # noqa: ARG001 - pytest's hook signature
     """Put the tests that share an expensive fixture in one xdist group (a test's own
     ``xdist_group`` marker wins)."""
+    groups = _groups(items)
     for item in items:
         if item.get_closest_marker("xdist_group") is None:
-            group = _group(item)
-            if group is not None:
-                item.add_marker(pytest.mark.xdist_group(group))
+            keys = _keys(item)
+            if keys:
+                item.add_marker(pytest.mark.xdist_group(groups[min(keys)]))
 
 
 @pytest.fixture(scope="session")
