@@ -48,10 +48,10 @@ PER_STRATUM = 6
 ROUNDING = (1e-9, 1e-12)
 
 #: A flagged case may reach this multiple of its estimate: the calibration's
-#: largest ratio above the floor was 2.45 (docs/guide/limits.md,
+#: largest ratio above the floor was 1.63 (docs/guide/limits.md,
 #: "Calibration of the estimate"), out of the domain, where the first order
 #: underestimates and the flag already tells the user.
-FLAGGED = 2.5
+FLAGGED = 2.0
 
 
 @pytest.fixture(scope="module")

@@ -37,24 +37,21 @@ from 0.2 rad to :data:`TILT_LIMIT`; near resonance (``D3/D1`` within 5 % of
 of 30 to 1000 N m; an axial torque.  Each runs through
 :func:`spinaxis.simulate` against the truth model at rtol 1e-10, and the
 measured error of each quantity, the same fraction of the motion, is set
-against this estimate.  The bare estimate equals the measured error in most
-cases (median ratio 1.0).  :data:`SAFETY` (3.0) is the smallest multiple of
-0.05 for which the one-sided 99 % Clopper-Pearson lower bound of the
-coverage (the fraction of the accepted cases whose every measured error is
-at most its estimate, or at most 0.1 % of its motion) reaches 99 %: 1305 of
-the 1310 accepted cases, lower bound 99.0 %; the largest measured error
-above that floor was 2.45 times the reported estimate.  Every case whose
-measured error passed 1 % of its motion was flagged.
-No factor covers three things.  The rates of a burning symmetric body: no
-rate term is dropped, so their estimate is zero and their error is the burn
-predictor's own (16 accepted cases above 0.1 % of the motion, most at low
-spin, each flagged by its attitude or velocity).  Far outside the domain
-(a spin of 0.0055 rad/s, a transverse torque of 30 to 1000 N m) the first
-order underestimates, by up to 2.45 times the reported estimate, though it
-still flags.  Below 0.1 %
-of the motion, under an axial torque or near resonance, the error is no
-longer the dropped terms (it reached 132 times the estimate at 2.3e-4 of
-the motion).
+against this estimate (with a burn, :func:`of_run` adds the series'
+truncation: the reported error).  The bare estimate equals the measured
+error in most cases (median ratio 1.0).  :data:`SAFETY` (3.0) is the
+smallest multiple of 0.05 for which the one-sided 99 % Clopper-Pearson
+lower bound of the coverage (the fraction of the accepted cases whose every
+measured error is at most its estimate, or at most 0.1 % of its motion)
+reached 99 %; on the set as now reported, 1302 of the 1307 accepted cases
+are covered (lower bound 99.0 %, 1294 without the floor), and the largest
+measured error above the floor is 1.63 times the reported estimate, in a
+flagged case far outside the domain (a spin of a few mrad/s, transverse
+torques of 30 to 1000 N m), where the first order underestimates but
+still flags.  Every case whose measured error passed 1 % of its motion was
+flagged.  Below 0.1 % of the motion, near resonance or under an axial
+torque, the error is no longer the dropped terms alone (13.7 times the
+estimate at 1e-8 of the motion).
 
 A state already outside the domain is refused (:func:`check_initial`): a
 tilt ``|Gamma| > TILT_LIMIT`` at the start.
