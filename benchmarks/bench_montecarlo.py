@@ -162,8 +162,15 @@ def burn_breakdown(plan):
                 plan, {k: v[start : start + montecarlo.SUB_CASES] for k, v in deltas.items()}
             )
             t1 = time.perf_counter()
+            # As the study's chunks call it: the rule is the screen's (check=False), not one warning per block.
             final, _ = burn.final_state(
-                cases.state0, cases.body, cases.schedule, burn=cases.burn, positions=False, **montecarlo.PREDICTOR
+                cases.state0,
+                cases.body,
+                cases.schedule,
+                burn=cases.burn,
+                positions=False,
+                check=False,
+                **montecarlo.PREDICTOR,
             )
             t2 = time.perf_counter()
             metrics_from_state(cases.state0, final, montecarlo.end_body(cases.body, cases.burn, plan.duration))
