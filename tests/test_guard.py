@@ -4,8 +4,8 @@ The default burn at an initial spin of 1e-3 rad/s is far outside the burning
 closed form's domain: its adiabatic series diverges (truncation estimate 125
 times the leading term) and the final attitude it returns is 1.1e9 rad
 against -0.28 rad of the truth model.  Every entry point must refuse it
-naming ``initial.rates[2]``; the default scenario itself (truncation 4e-5,
-endpoint bound 0.4 % of the motion) must be accepted without a warning and
+naming ``initial.rates[2]``; the default scenario itself (truncation 4e-5)
+must be accepted without a warning and
 agree with the trajectory's final sample; ``check=False`` must skip the rule.
 """
 
@@ -106,13 +106,13 @@ def test_the_switch_skips_the_rule() -> None:
 
 
 def test_past_the_threshold_the_result_is_flagged_not_refused() -> None:
-    # 0.3 rad/s: truncation 2.7 % and an attitude bound of 9 times the motion, series below the limit.
+    # 0.3 rad/s: the truncation is a few per cent, the series below the limit.
     state0 = _with_spin(0.3)
     with pytest.warns(ValidityWarning) as record:
         out = analytic.final_state(state0, BODY, SCHEDULE, burn=BURN)
     assert np.isfinite(float(out.psi))
     flagged = {name for w in record for name in w.message.quantities}
-    assert {"series", "attitude"} <= flagged, flagged
+    assert flagged == {"series"}, flagged
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         analytic.final_state(state0, BODY, SCHEDULE, burn=BURN, threshold=1e3)  # a threshold above both

@@ -888,9 +888,9 @@ def final_state(
         adiabatic series diverges (:data:`SERIES_LIMIT`, naming
         ``initial.rates[2]``), with a :class:`~spinaxis.errors.ModelError`;
         flag with a :class:`~spinaxis.errors.ValidityWarning` a truncation
-        estimate or an endpoint bound of the small-angle terms
-        (:func:`spinaxis.validity.endpoint_bound`, from the two ends of the
-        run) above ``threshold``.  False returns the result as is, for a
+        estimate above ``threshold`` (the small-angle terms are flagged where
+        a trajectory exists: :func:`spinaxis.simulate.simulate`, the
+        optimiser's verification, the Monte Carlo's screen).  False returns the result as is, for a
         caller that must skip the rule for speed and checks its cases itself
         (the Monte Carlo names non-finite cases and screens the others,
         :mod:`spinaxis.montecarlo.screen`).  With CasADi symbols and a burn,
@@ -936,11 +936,7 @@ def final_state(
         )
         if report is not None:
             report["truncation"] = truncation
-        return (
-            guard.schedule_end(out, state0, body, schedule, truncation=truncation, threshold=threshold)
-            if check
-            else out
-        )
+        return guard.schedule_end(out, truncation=truncation, threshold=threshold) if check else out
     if report is not None:
         report["truncation"] = 0.0
     if not positions:
@@ -959,5 +955,5 @@ def final_state(
     if numeric:
         chunked = _chunked(chain, state0, body, [load for _, _, load in schedule], 0.0)
         out = chunked if chunked is not None else chain(state0, body, [load for _, _, load in schedule], None)
-        return guard.schedule_end(out, state0, body, schedule, threshold=threshold) if check else States(*out)
+        return guard.schedule_end(out, threshold=threshold) if check else States(*out)
     return States(*chain(state0, body, [load for _, _, load in schedule], None))

@@ -17,12 +17,14 @@ and the Monte Carlo's kernel):
 2. **flagged**, with a :class:`~spinaxis.errors.ValidityWarning`: a
    truncation estimate above the validity threshold
    (:data:`spinaxis.validity.THRESHOLD`, the series' own error as a
-   fraction of its leading term), or, where the two ends of the run are
-   given, an endpoint bound of the dropped small-angle terms
-   (:func:`spinaxis.validity.endpoint_bound`) above it.  Where the whole
-   trajectory exists, :func:`spinaxis.simulate.simulate` forms the finer
-   trajectory estimate (:func:`spinaxis.validity.estimate`) and flags it
-   itself; the trajectory entry points therefore pass no ends here.
+   fraction of its leading term), or, where a caller passes the two ends of
+   the run, an endpoint bound of the dropped small-angle terms
+   (:func:`spinaxis.validity.endpoint_bound`) above it (the ukf's process
+   model, which raises on it).  The final-state entry points
+   (:func:`schedule_end`) do not: from two ends alone that bound is far
+   above the error of sound results.  Where the whole trajectory exists,
+   :func:`spinaxis.simulate.simulate` forms the trajectory estimate
+   (:func:`spinaxis.validity.estimate`) and flags it itself.
 
 Callers that must skip the rule for speed pass ``check=False`` to the entry
 point (documented there) and apply the rule, or their own count of the
@@ -256,19 +258,19 @@ def closed_form(
     return states
 
 
-def schedule_end(out: Any, start: Any, body: Any, schedule: Any, *, truncation: Any = None, threshold=None) -> States:
-    """:func:`closed_form` of the final state of a schedule, from its two ends.
+def schedule_end(out: Any, *, truncation: Any = None, threshold=None) -> States:
+    """:func:`closed_form` of the final state of a schedule: refusal and the truncation's flag.
+
+    The endpoint bound is not formed here: from the two ends alone it is no
+    estimate of a final state's error (an attitude that comes back near its
+    start makes any error a large fraction of that change: 7.6 times the
+    motion on an ordinary uncontrolled design case), so it would flag sound
+    results; the trajectory estimate flags them where a trajectory exists.
 
     Parameters
     ----------
     out : sequence of 12
         The state at the end of the schedule.
-    start : sequence of 12
-        The state at its start.
-    body : sequence of 5
-        ``D1, D2, D3, lam, mass`` (at ignition with a burn).
-    schedule : sequence of (t_start, t_end, load6)
-        The contiguous segments flown (their span is the duration, s).
     truncation : float or ndarray, optional
         The burn predictor's truncation estimate per case.
     threshold : float, optional
@@ -280,7 +282,4 @@ def schedule_end(out: Any, start: Any, body: Any, schedule: Any, *, truncation: 
         ``out``, checked; a warning points at the caller of the entry point
         that called this function.
     """
-    duration = schedule[-1][1] - schedule[0][0]
-    return closed_form(
-        out, truncation=truncation, start=start, body=body, duration=duration, threshold=threshold, stacklevel=3
-    )
+    return closed_form(out, truncation=truncation, threshold=threshold, stacklevel=3)

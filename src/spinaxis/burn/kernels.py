@@ -302,9 +302,8 @@ def final_state(
         refuse a diverging series (the truncation estimate at
         :data:`spinaxis.analytic.SERIES_LIMIT`, naming ``initial.rates[2]``)
         or a non-finite state with a :class:`~spinaxis.errors.ModelError`;
-        flag the truncation estimate or the endpoint bound of the
-        small-angle terms (:func:`spinaxis.validity.endpoint_bound`) above
-        ``threshold`` with a :class:`~spinaxis.errors.ValidityWarning`.
+        flag the truncation estimate above ``threshold`` with a
+        :class:`~spinaxis.errors.ValidityWarning`.
         False returns both as they are, for a caller that must skip the rule
         for speed and checks the cases itself (the Monte Carlo,
         :mod:`spinaxis.montecarlo.screen`).
@@ -329,7 +328,7 @@ def final_state(
     with np.errstate(**QUIET):
         out, error = _final_state(state0, body, schedule, burn, positions, subdivide, nodes, order, estimate)
     if check:
-        out = guard.schedule_end(out, state0, body, schedule, truncation=error, threshold=threshold)
+        out = guard.schedule_end(out, truncation=error, threshold=threshold)
     return out, error
 
 
