@@ -218,11 +218,11 @@ def factor_for(rows, safety, goal=COVERAGE_GOAL, floor=FLOOR, step=FACTOR_STEP):
     return round(math.ceil(needed / step - 1e-9) * step, 10)
 
 
-def _run_all(todo, workers):
+def _run_all(pending, workers):
     if workers <= 1:
-        return [measure(stratum, index) for stratum, index in todo]
+        return [measure(stratum, index) for stratum, index in pending]
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        return list(pool.map(measure, *zip(*todo), chunksize=4))
+        return list(pool.map(measure, *zip(*pending), chunksize=4))
 
 
 def run(quick=False):
@@ -241,9 +241,9 @@ def run(quick=False):
         none reaches it), ``goals`` and the measured ``rows``.
     """
     per = QUICK_PER_STRATUM if quick else PER_STRATUM
-    todo = cases(per)
+    pending = cases(per)
     start = time.perf_counter()
-    rows = _run_all(todo, WORKERS)
+    rows = _run_all(pending, WORKERS)
     wall = time.perf_counter() - start
     numeric = rows
     rows = [_json_row(row) for row in rows]
