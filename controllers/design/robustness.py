@@ -507,8 +507,11 @@ def burn_comparison(
         "burn-aware design": nominal if nominal is not None else optimise(scenario),
         "robust design": robust,
     }
-    intervals = {name: interval_check(robust.problem, result.profile) for name, result in designs.items()}
-    intervals["robust design"] = robust.interval
+    # The robust design carries its own check of the same interval: it is not flown again.
+    intervals = {
+        name: robust.interval if result is robust else interval_check(robust.problem, result.profile)
+        for name, result in designs.items()
+    }
     at_nominal = evaluate_nominal(scenario, designs)
     worst = {name: check.worst_metrics for name, check in intervals.items()}
     worst["robust design"] = robust.worst_verified
