@@ -1,7 +1,7 @@
 """The burn predictor's truncation estimate as a guard (spinaxis.burn.series, spinaxis.analytic).
 
 The estimate decides whether the closed form of a burn (or of a changing
-spin) is returned or refused (:data:`spinaxis.analytic.SERIES_LIMIT`).  These
+spin) is returned or refused (:data:`spinaxis.guard.SERIES_LIMIT`).  These
 tests check that it cannot be fooled: a NaN is no estimate (infinite, not
 zero), no RuntimeWarning escapes the kernels, and every result the closed
 form accepts is within its own reported error estimate of the truth model

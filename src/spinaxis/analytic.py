@@ -161,6 +161,7 @@ from . import backend as bk
 from . import guard
 from .divdiff import ExpBasis
 from .errors import ModelError
+from .guard import SERIES_LIMIT
 from .model import time_tolerance
 from .quantities import States
 
@@ -514,14 +515,6 @@ def _propagate(state, body, load, t, second_order, t_max, positions, cache):
         return (p, q, r, psi, phi, theta, bk.real(w), bk.imag(w), v3, None, None, None)
     return (p, q, r, psi, phi, theta, bk.real(w), bk.imag(w), v3, bk.real(xi), bk.imag(xi), x3)
 
-
-#: Truncation estimate of the burn predictor (last kept term of its adiabatic
-#: series over the first, :mod:`spinaxis.burn`) at which the series is taken
-#: to diverge and the result is refused: on the default burn (transverse
-#: rates 0.01, 0.005 rad/s) it is 4.0e-5 at 6.28 rad/s of spin, 0.042 at 0.3
-#: rad/s and 0.62 at 0.1 rad/s (accepted and flagged), 1.4 at 0.07 rad/s and
-#: 15 at 0.03 rad/s (refused).
-SERIES_LIMIT = 1.0
 
 #: Elements per block when a large numpy evaluation is split: the blocks'
 #: temporaries stay in the processor's cache, where one block of a large call

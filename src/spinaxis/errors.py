@@ -66,7 +66,7 @@ class ModelError(SpinaxisError, ValueError):
     Examples are an unknown model name or option; a burn, or a spin changed
     by an axial torque ``M3``, with too little spin for the burning closed
     form, whose adiabatic series then diverges
-    (:data:`spinaxis.analytic.SERIES_LIMIT`); an ``M3`` given as a CasADi
+    (:data:`spinaxis.guard.SERIES_LIMIT`); an ``M3`` given as a CasADi
     symbol (it sets the spin history, so it must be a number); and a
     closed-form result that overflowed.
     """

@@ -12,7 +12,7 @@ and the Monte Carlo's kernel):
 1. **refused**, with a :class:`~spinaxis.errors.ModelError` naming the
    field: a burn predictor whose adiabatic series diverges (its truncation
    estimate, the last kept term of the series over the first, reaches
-   :data:`spinaxis.analytic.SERIES_LIMIT`; docs/theory/burn.md, "The
+   :data:`spinaxis.guard.SERIES_LIMIT`; docs/theory/burn.md, "The
    adiabatic closed form"), and any non-finite component;
 2. **flagged**, with a :class:`~spinaxis.errors.ValidityWarning`: a
    truncation estimate above the validity threshold
@@ -51,7 +51,15 @@ import numpy as np
 from .errors import ModelError, ValidityWarning
 from .quantities import STATE_NAMES, States
 
-__all__ = ["SPIN_FIELD", "closed_form", "schedule_end", "series", "finite", "truncation_message"]
+__all__ = ["SERIES_LIMIT", "SPIN_FIELD", "closed_form", "schedule_end", "series", "finite", "truncation_message"]
+
+#: Truncation estimate of the burn predictor (last kept term of its adiabatic
+#: series over the first, :mod:`spinaxis.burn`) at which the series is taken
+#: to diverge and the result is refused: on the default burn (transverse
+#: rates 0.01, 0.005 rad/s) it is 4.0e-5 at 6.28 rad/s of spin, 0.042 at 0.3
+#: rad/s and 0.62 at 0.1 rad/s (accepted and flagged), 1.4 at 0.07 rad/s and
+#: 15 at 0.03 rad/s (refused).
+SERIES_LIMIT = 1.0
 
 #: The field a diverging series is blamed on: the spin of the initial state
 #: (the series needs the nutation fast against the burn's changes).
@@ -83,15 +91,13 @@ def series(truncation: Any, spin: Any, *, field: str = SPIN_FIELD) -> float:
     Returns
     -------
     float
-        The worst truncation estimate (below :data:`spinaxis.analytic.SERIES_LIMIT`).
+        The worst truncation estimate (below :data:`spinaxis.guard.SERIES_LIMIT`).
 
     Raises
     ------
     ModelError
         Naming ``field`` where the estimate reaches the limit.
     """
-    from .analytic import SERIES_LIMIT
-
     estimate = np.asarray(truncation, dtype=float)
     bad = ~(estimate < SERIES_LIMIT)
     if np.any(bad):

@@ -36,6 +36,7 @@ __all__ = [
     "overlay",
     "overlay_pieces",
     "loads_at",
+    "run_loads",
     "Charge",
     "Body",
     "Loads",
@@ -772,3 +773,46 @@ def loads_at(schedule, t):
     table = np.array([[float(v) for v in seg[2]] for seg in schedule]).reshape(len(schedule), 6)
     index = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(schedule) - 1)
     return table[index]
+
+
+def run_loads(t, states, body, schedule, *, burn=None):
+    """Body force, inertias and mass of a closed-form run at its samples.
+
+    Parameters
+    ----------
+    t : ndarray, shape (N,)
+        Sample times, s.
+    states : sequence of 12
+        The closed-form trajectory at ``t`` (its shape sets the broadcast).
+    body : sequence of 5
+        ``D1, D2, D3, lam, mass`` (at ignition with a burn).
+    schedule : sequence of (t_start, t_end, load6)
+        The loads flown (disturbances and control), kernel form.
+    burn : spinaxis.propulsion.Burn, optional
+        The motor: its thrust force, mass and inertias at ``t`` are used.
+
+    Returns
+    -------
+    force : list of 3
+        ``f1, f2, f3``, N: numbers for constant loads without a burn, else
+        arrays of shape ``(N, 1, ...)``.
+    inertia : sequence of 3
+        ``D1, D2, D3``, kg m^2, the same.
+    mass : float or ndarray
+        kg, the same.
+    """
+    import numpy as np  # this module stays importable without the numerics
+
+    t = np.asarray(t, dtype=float)
+    lead = (-1,) + (1,) * (np.ndim(states[0]) - 1)
+    if len(schedule) == 1:  # constant loads: the same force at every sample
+        force = [float(v) for v in schedule[0][2][3:6]]
+    else:
+        loads = loads_at(schedule, t)
+        force = [loads[:, 3 + k].reshape(lead) for k in range(3)]
+    inertia, mass = body[:3], body[4]
+    if burn is not None:
+        now = burn.at(t)
+        force = [f + np.reshape(g, lead) for f, g in zip(force, now.force)]
+        inertia, mass = [np.reshape(d, lead) for d in now.inertia], np.reshape(now.mass, lead)
+    return force, inertia, mass

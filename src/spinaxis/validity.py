@@ -78,7 +78,6 @@ __all__ = [
     "endpoint_bound",
     "endpoint_rates",
     "of_run",
-    "run_loads",
     "warn",
 ]
 
@@ -501,49 +500,6 @@ def warn(validity: Validity, *, stacklevel: int = 2) -> bool:
     return True
 
 
-def run_loads(t, states, body, schedule, *, burn=None):
-    """Body force, inertias and mass of a closed-form run at its samples.
-
-    Parameters
-    ----------
-    t : ndarray, shape (N,)
-        Sample times, s.
-    states : sequence of 12
-        The closed-form trajectory at ``t`` (its shape sets the broadcast).
-    body : sequence of 5
-        ``D1, D2, D3, lam, mass`` (at ignition with a burn).
-    schedule : sequence of (t_start, t_end, load6)
-        The loads flown (disturbances and control), kernel form.
-    burn : spinaxis.propulsion.Burn, optional
-        The motor: its thrust force, mass and inertias at ``t`` are used.
-
-    Returns
-    -------
-    force : list of 3
-        ``f1, f2, f3``, N: numbers for constant loads without a burn, else
-        arrays of shape ``(N, 1, ...)``.
-    inertia : sequence of 3
-        ``D1, D2, D3``, kg m^2, the same.
-    mass : float or ndarray
-        kg, the same.
-    """
-    from .model import loads_at
-
-    t = np.asarray(t, dtype=float)
-    lead = (-1,) + (1,) * (np.ndim(states[0]) - 1)
-    if len(schedule) == 1:  # constant loads: the same force at every sample
-        force = [float(v) for v in schedule[0][2][3:6]]
-    else:
-        loads = loads_at(schedule, t)
-        force = [loads[:, 3 + k].reshape(lead) for k in range(3)]
-    inertia, mass = body[:3], body[4]
-    if burn is not None:
-        now = burn.at(t)
-        force = [f + np.reshape(g, lead) for f, g in zip(force, now.force)]
-        inertia, mass = [np.reshape(d, lead) for d in now.inertia], np.reshape(now.mass, lead)
-    return force, inertia, mass
-
-
 def of_run(t, states, body, schedule, *, burn=None, truncation=None, threshold: float = THRESHOLD) -> Validity:
     """The error a closed-form run of a scenario's kernel inputs reports.
 
@@ -577,6 +533,8 @@ def of_run(t, states, body, schedule, *, burn=None, truncation=None, threshold: 
     -------
     Validity
     """
+    from .model import run_loads
+
     force, inertia, mass = run_loads(t, states, body, schedule, burn=burn)
     small_angle = estimate(t, states, inertia, force, mass, lam=body[3], threshold=threshold)
     if truncation is None or not np.any(np.asarray(truncation) != 0.0):

@@ -81,7 +81,7 @@ turns it into fractions of each quantity's motion and
 estimate (eq. (eq-burn-reported)).  Nothing refines the
 intervals automatically (``subdivide`` cuts each thrust-table segment into
 equal parts).  :func:`spinaxis.analytic.propagate_schedule` refuses a
-result whose estimate reaches :data:`spinaxis.analytic.SERIES_LIMIT` with a
+result whose estimate reaches :data:`spinaxis.guard.SERIES_LIMIT` with a
 :class:`~spinaxis.errors.ModelError` that points to the numeric model, and
 so do :func:`spinaxis.analytic.final_state`,
 :func:`~spinaxis.burn.kernels.final_state`,

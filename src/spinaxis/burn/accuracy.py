@@ -73,7 +73,7 @@ def truncation_fractions(t, states, truncation, body, schedule, *, burn=None):
         (infinite where the truncation or the trajectory is not finite, or
         where a quantity that does not move carries an error).
     """
-    from ..validity import run_loads
+    from ..model import run_loads
 
     force, _inertia, mass = run_loads(t, states, body, schedule, burn=burn)
     return fractions(np.asarray(t, dtype=float), states, truncation, force, mass)
@@ -92,7 +92,7 @@ def fractions(t, states, truncation, force, mass):
         The run's truncation estimate, per case.
     force : sequence of 3
         Body force ``f1, f2, f3`` at the samples, N, broadcasting against
-        ``(N,) + cases`` (:func:`spinaxis.validity.run_loads`).
+        ``(N,) + cases`` (:func:`spinaxis.model.run_loads`).
     mass : float or ndarray
         Mass at the samples, kg, the same.
 

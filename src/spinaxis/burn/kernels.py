@@ -300,7 +300,7 @@ def final_state(
     check : bool, optional
         Apply the closed forms' rule (:func:`spinaxis.guard.closed_form`):
         refuse a diverging series (the truncation estimate at
-        :data:`spinaxis.analytic.SERIES_LIMIT`, naming ``initial.rates[2]``)
+        :data:`spinaxis.guard.SERIES_LIMIT`, naming ``initial.rates[2]``)
         or a non-finite state with a :class:`~spinaxis.errors.ModelError`;
         flag the truncation estimate above ``threshold`` with a
         :class:`~spinaxis.errors.ValidityWarning`.

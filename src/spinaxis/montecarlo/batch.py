@@ -32,7 +32,7 @@ The numbers are those of :func:`spinaxis.montecarlo.screen.case_validity`
 case by case, to round-off: the same intervals, nodes, series and grid,
 evaluated over an array of cases instead of one
 (``tests/test_montecarlo_validity.py`` compares them).  A case whose series
-diverges (truncation estimate at :data:`spinaxis.analytic.SERIES_LIMIT`) or
+diverges (truncation estimate at :data:`spinaxis.guard.SERIES_LIMIT`) or
 whose trajectory is not finite is infinitely far out of the domain, as
 :func:`~spinaxis.montecarlo.screen.case_validity` reports it.
 """
@@ -48,7 +48,7 @@ from ..model import time_tolerance
 from ..propulsion import Burn
 from ..validity import QUANTITIES
 from ..validity import estimate as validity_estimate
-from .plan import Plan
+from .plan import Plan, validity_times
 from .sampling import CaseInputs, case_inputs
 
 __all__ = ["burn_fractions", "burn_trajectories"]
@@ -256,11 +256,10 @@ def burn_fractions(plan: Plan, deltas: dict[str, np.ndarray]) -> np.ndarray:
         case (the small-angle estimate plus the truncation); infinite for a
         case whose series diverges or whose trajectory overflows.
     """
-    from ..analytic import SERIES_LIMIT
     from ..burn.accuracy import fractions as truncation_fractions
     from ..burn.accuracy import reported_error
+    from ..guard import SERIES_LIMIT
     from ..model import loads_at
-    from .screen import validity_times
 
     n = max(np.size(v) for v in deltas.values()) if deltas else 1
     cases = case_inputs(plan, {name: np.asarray(v, dtype=float) for name, v in deltas.items()})

@@ -29,6 +29,7 @@ from ..validity import THRESHOLD, check_initial
 from .settings import DISPERSION_KEYS, DispersionsSection, MonteCarloSection, spread_components
 
 __all__ = [
+    "validity_times",
     "PARAMETERS",
     "PARAMETER_UNITS",
     "PARAMETER_SLOTS",
@@ -462,3 +463,19 @@ def make_plan(
         validity_threshold=threshold,
         validity_samples=_validity_samples(scenario),
     )
+
+
+def validity_times(plan: Plan) -> np.ndarray:
+    """The validity grid of a study.
+
+    Parameters
+    ----------
+    plan : Plan
+        The study.
+
+    Returns
+    -------
+    ndarray
+        ``linspace(0, duration, validity_samples)``, s.
+    """
+    return np.linspace(0.0, plan.duration, plan.validity_samples)

@@ -66,7 +66,7 @@ from ..progress import Progress, report
 from ..validity import QUANTITIES, TILT_LIMIT, Validity, endpoint_bound, endpoint_rates, of_run
 from ..validity import estimate as validity_estimate
 from .executor import Executor
-from .plan import Plan
+from .plan import Plan, validity_times
 from .sampling import CaseInputs, case_inputs
 
 __all__ = [
@@ -109,22 +109,6 @@ _SAMPLE_TAG = 0x56414C4944
 
 #: Two-sided 95 % normal quantile, for the Wilson range of a sampled count.
 _Z95 = 1.959963984540054
-
-
-def validity_times(plan: Plan) -> np.ndarray:
-    """The validity grid of a study.
-
-    Parameters
-    ----------
-    plan : Plan
-        The study.
-
-    Returns
-    -------
-    ndarray
-        ``linspace(0, duration, validity_samples)``, s.
-    """
-    return np.linspace(0.0, plan.duration, plan.validity_samples)
 
 
 def case_validity(plan: Plan, cases: CaseInputs) -> Validity:
